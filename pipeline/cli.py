@@ -1,0 +1,95 @@
+"""Command line: ``python -m pipeline <command>``.
+
+Thin over the library: parse arguments, call it, print, map errors to exit
+codes (see :mod:`pipeline.errors`): 0 ok, 1 a criterion failed, 2 bad input,
+3 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from pipeline import __version__
+from pipeline.errors import EXIT_BAD_INPUT, EXIT_CRITERION_FAILED, EXIT_OK, PipelineError
+
+
+def _fmt_metric(metrics: dict, key: str, unit: str, display: str, digits: int = 2) -> str:
+    from pipeline.units import ureg
+
+    value = metrics.get(key)
+    if value is None or value != value:  # absent or NaN
+        return "-"
+    return f"{ureg.Quantity(value, unit).to(display).magnitude:.{digits}f}"
+
+
+def _print_dataset_row(built) -> None:
+    m = built.metrics
+    obs = [m.get("observer_max_error_a"), m.get("observer_max_error_b")]
+    obs_key = None
+    if all(v is not None for v in obs):
+        m = dict(m, observer_max_error=max(obs))
+        obs_key = "observer_max_error"
+    files = ", ".join(f["file"] for f in built.files.values())
+    print(f"{built.experiment:34s} tracking RMS {_fmt_metric(m, 'tracking_rms', 'm', 'mm'):>6s} mm"
+          f"  observer max err {_fmt_metric(m, obs_key or '-', 'Pa', 'atm'):>5s} atm"
+          f"  peak {_fmt_metric(m, 'peak_pressure', 'Pa', 'kPa', 0):>5s} kPa  -> {files}", flush=True)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from pipeline.emulate import catalogue, datasets
+
+    if args.list:
+        for exp in catalogue.catalogue():
+            figs = ",".join(exp.figures)
+            print(f"{exp.name:34s} {exp.rig:16s} {exp.mode:9s} {exp.duration:5.1f} s  fig {figs:10s} {exp.description}")
+        return EXIT_OK
+    names = None if args.all else args.experiments
+    if not names and not args.all:
+        raise PipelineError("name one or more experiments, or --all (see `simulate --list`)")
+    manifest = datasets.build(args.output, names, workers=args.jobs, progress=_print_dataset_row)
+    print(f"wrote {len(manifest['datasets'])} experiment(s) and {datasets.MANIFEST_NAME} to {args.output}")
+    if args.check:
+        problems = datasets.compare_checksums(manifest, args.check)
+        for p in problems:
+            print(f"checksum: {p}", file=sys.stderr)
+        if problems:
+            return EXIT_CRITERION_FAILED
+        print(f"all checksums match {args.check}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m pipeline",
+        description="Actuator-rig logs to validation reports (pneumatic and H2O2 chemofluidic servo actuators).",
+        epilog="Exit codes: 0 ok, 1 a criterion or checksum failed, 2 bad input, 3 internal error.",
+    )
+    parser.add_argument("--version", action="version", version=f"pipeline {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="<command>")
+    sim = sub.add_parser("simulate", help="run the rig emulator: write logs for catalogue experiments",
+                         description="Run the closed-loop rig emulator and write logs (MCAP, and CSV where the "
+                                     "experiment asks) plus manifest.json with checksums and quick-look metrics.")
+    sim.add_argument("experiments", nargs="*", help="experiment names (see --list)")
+    sim.add_argument("--list", action="store_true", help="print the experiment catalogue and exit")
+    sim.add_argument("--all", action="store_true", help="every catalogue experiment")
+    sim.add_argument("-o", "--output", default="reports/simulated", help="output folder (default: %(default)s)")
+    sim.add_argument("-j", "--jobs", type=int, default=None, help="parallel processes (default: CPU count)")
+    sim.add_argument("--check", metavar="MANIFEST",
+                     help="compare the checksums with a reference manifest (e.g. datasets/manifest.json); exit 1 on a difference")
+    sim.set_defaults(func=_cmd_simulate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return args.func(args)
+    except PipelineError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code

@@ -1,0 +1,103 @@
+"""Build the shipped datasets: one log per catalogue experiment, plus a manifest.
+
+``build(outdir)`` simulates experiments (in parallel processes), writes each
+as MCAP (and CSV where the experiment asks), and writes ``manifest.json``
+with experiment, rig, mode, duration, file, sha256 and quick-look metrics.
+Everything is deterministic, so a rebuild reproduces the checksums.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+from pipeline import __version__
+from pipeline.emulate.catalogue import catalogue, find, simulate
+from pipeline.emulate.quicklook import quicklook
+
+MANIFEST_NAME = "manifest.json"
+MANIFEST_VERSION = 1
+
+
+@dataclass(frozen=True)
+class BuiltDataset:
+    """What building one experiment produced."""
+
+    experiment: str
+    files: dict[str, dict[str, Any]]  # format -> {"file", "sha256", "bytes"}
+    metrics: dict[str, float]
+    entry: dict[str, Any]
+
+
+def build_one(name: str, outdir: str | os.PathLike) -> BuiltDataset:
+    """Simulate one experiment and write its files into ``outdir``."""
+    from pipeline.logformat import file_sha256, write_csv, write_mcap
+
+    exp = find(name)
+    log = simulate(exp)
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    files: dict[str, dict[str, Any]] = {}
+    for fmt in exp.formats:
+        path = out / f"{exp.name}.{fmt}"
+        (write_mcap if fmt == "mcap" else write_csv)(log, path)
+        files[fmt] = {"file": path.name, "sha256": file_sha256(path), "bytes": path.stat().st_size}
+    metrics = quicklook(log)
+    entry = {
+        "experiment": exp.name, "rig": exp.rig, "kind": exp.kind, "mode": exp.mode,
+        "figures": list(exp.figures), "duration": exp.duration, "seed": exp.seed,
+        "sample_rate": exp.sample_rate, "description": exp.description,
+        "files": files, "metrics": metrics,
+    }
+    return BuiltDataset(exp.name, files, metrics, entry)
+
+
+def build(outdir: str | os.PathLike, names: Iterable[str] | None = None, workers: int | None = None,
+          progress=None) -> dict[str, Any]:
+    """Build every (or the named) experiment into ``outdir``; returns and writes the manifest.
+
+    ``progress`` is called with each :class:`BuiltDataset` as it completes.
+    """
+    from pipeline.logformat import write_json_atomic
+
+    selected = [e.name for e in catalogue()] if names is None else [find(n).name for n in names]
+    workers = workers or min(len(selected), os.cpu_count() or 1)
+    results: dict[str, BuiltDataset] = {}
+    if workers <= 1 or len(selected) <= 1:
+        for n in selected:
+            results[n] = build_one(n, outdir)
+            if progress:
+                progress(results[n])
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {n: pool.submit(build_one, n, outdir) for n in selected}
+            for n in selected:  # in catalogue order, so progress output is stable
+                results[n] = futures[n].result()
+                if progress:
+                    progress(results[n])
+    manifest = {
+        "manifest_version": MANIFEST_VERSION,
+        "software_version": __version__,
+        "datasets": [results[n].entry for n in selected],
+    }
+    write_json_atomic(manifest, Path(outdir) / MANIFEST_NAME)
+    return manifest
+
+
+def compare_checksums(manifest: dict[str, Any], reference_path: str | os.PathLike) -> list[str]:
+    """Differences between a built manifest and a reference manifest (empty when identical)."""
+    ref = json.loads(Path(reference_path).read_text())
+    ref_files = {(d["experiment"], fmt): f["sha256"] for d in ref["datasets"] for fmt, f in d["files"].items()}
+    problems = []
+    for d in manifest["datasets"]:
+        for fmt, f in d["files"].items():
+            key = (d["experiment"], fmt)
+            if key not in ref_files:
+                problems.append(f"{f['file']}: not in {reference_path}")
+            elif ref_files[key] != f["sha256"]:
+                problems.append(f"{f['file']}: sha256 {f['sha256'][:12]} differs from {ref_files[key][:12]}")
+    return problems

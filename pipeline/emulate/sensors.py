@@ -1,0 +1,169 @@
+"""Sensor models of the rigs' data loggers (Ch. III sec. 5, Ch. IV sec. 5 and 6).
+
+Each sensor is causal, so the closed-loop emulator can run it one sample at a
+time (``step``) exactly as the rig's electronics did, and the same filter can
+be applied to a whole array (``filter_array``, scipy.signal.lfilter) for
+offline emulation; both give identical numbers.
+
+- Potentiometer with white noise and ADC quantisation.
+- Analog differentiator with a first-order roll-off: H(s) = s / (s/w_c + 1),
+  w_c = 2 pi 50 Hz (Ch. III sec. 5, Ch. IV sec. 5); acceleration is the same
+  differentiator applied to the velocity signal.
+- Pressure transducer with a second-order low-pass conditioning filter
+  (Butterworth, 30 Hz in Ch. IV sec. 6) and white noise.
+
+Continuous filters are discretised with the bilinear transform prewarped at
+the corner frequency (scipy.signal.bilinear_zpk via ``cont2discrete``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import signal
+
+
+def _bilinear(b_s: np.ndarray, a_s: np.ndarray, sample_time: float, prewarp_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    fs = 1.0 / sample_time
+    # Prewarp so the discrete corner sits exactly at prewarp_hz.
+    w = 2 * np.pi * prewarp_hz
+    k = w / np.tan(w / (2 * fs))
+    b_z, a_z = signal.bilinear(b_s, a_s, fs=k / 2.0)
+    return np.asarray(b_z, float), np.asarray(a_z, float)
+
+
+@dataclass
+class DiscreteFilter:
+    """A causal IIR filter usable sample by sample and on arrays (same numbers).
+
+    ``b`` and ``a`` are the discrete transfer-function coefficients (a[0] = 1).
+    """
+
+    b: np.ndarray
+    a: np.ndarray
+    _state: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.b = np.asarray(self.b, float) / self.a[0]
+        self.a = np.asarray(self.a, float) / self.a[0]
+        n = max(len(self.a), len(self.b))
+        self.b = np.pad(self.b, (0, n - len(self.b)))
+        self.a = np.pad(self.a, (0, n - len(self.a)))
+        self._state = np.zeros(n - 1)
+
+    def reset(self, initial_input: float = 0.0) -> None:
+        """Start in steady state for a constant input ``initial_input``."""
+        zi = signal.lfilter_zi(self.b, self.a) if len(self.a) > 1 else np.zeros(0)
+        self._state = np.asarray(zi, float) * initial_input
+
+    def initial_state(self, initial_input: float) -> np.ndarray:
+        zi = signal.lfilter_zi(self.b, self.a) if len(self.a) > 1 else np.zeros(0)
+        return np.asarray(zi, float) * initial_input
+
+    def step(self, value: float) -> float:
+        """Filter one sample (direct form II transposed)."""
+        z = self._state
+        y = self.b[0] * value + (z[0] if len(z) else 0.0)
+        for i in range(len(z) - 1):
+            z[i] = self.b[i + 1] * value + z[i + 1] - self.a[i + 1] * y
+        if len(z):
+            z[-1] = self.b[-1] * value - self.a[-1] * y
+        return float(y)
+
+    def filter_array(self, values: np.ndarray, initial_input: float | None = None) -> np.ndarray:
+        """Filter a whole array from the current state (or steady state at ``initial_input``)."""
+        zi = self._state.copy() if initial_input is None else self.initial_state(initial_input)
+        y, _ = signal.lfilter(self.b, self.a, np.asarray(values, float), zi=zi)
+        return y
+
+
+def analog_differentiator(sample_time: float, cutoff_hz: float = 50.0) -> DiscreteFilter:
+    """Differentiator with a first-order roll-off, H(s) = s/(s/w_c + 1) [1/s].
+
+    Ch. III sec. 5 and Ch. IV sec. 5: velocity from the potentiometer signal
+    and acceleration from the velocity signal, both rolled off at 50 Hz.
+    """
+    wc = 2 * np.pi * cutoff_hz
+    b, a = _bilinear(np.array([wc, 0.0]), np.array([1.0, wc]), sample_time, cutoff_hz)
+    return DiscreteFilter(b, a)
+
+
+def second_order_lowpass(sample_time: float, cutoff_hz: float, damping: float = 1 / np.sqrt(2)) -> DiscreteFilter:
+    """Second-order low-pass w^2/(s^2 + 2 zeta w s + w^2); Butterworth for zeta = 1/sqrt(2).
+
+    The pressure-transducer conditioning filter of Ch. IV sec. 6 (30 Hz).
+    """
+    w = 2 * np.pi * cutoff_hz
+    b, a = _bilinear(np.array([w * w]), np.array([1.0, 2 * damping * w, w * w]), sample_time, cutoff_hz)
+    return DiscreteFilter(b, a)
+
+
+def quantise(value, lsb: float):
+    """ADC quantisation to a step of ``lsb`` (round to nearest)."""
+    return np.round(np.asarray(value) / lsb) * lsb
+
+
+@dataclass
+class PositionSensor:
+    """Potentiometer + ADC + analog differentiators for velocity and acceleration.
+
+    ``noise`` is the RMS white noise of the potentiometer signal [m];
+    ``adc_bits`` over ``adc_span`` [m] sets the quantisation step of the logged
+    position.  The differentiators act on the analog (noisy, unquantised)
+    signal, as on the rig; their outputs are quantised by the same ADC with a
+    span of ``velocity_span`` and ``acceleration_span``.
+    """
+
+    sample_time: float
+    noise: float = 20e-6
+    adc_bits: int = 16
+    adc_span: float = 0.15
+    differentiator_cutoff_hz: float = 50.0
+    velocity_span: float = 4.0
+    acceleration_span: float = 400.0
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+
+    def __post_init__(self) -> None:
+        self._vel = analog_differentiator(self.sample_time, self.differentiator_cutoff_hz)
+        self._acc = analog_differentiator(self.sample_time, self.differentiator_cutoff_hz)
+        self._lsb = self.adc_span / 2**self.adc_bits
+        self._lsb_v = self.velocity_span / 2**self.adc_bits
+        self._lsb_a = self.acceleration_span / 2**self.adc_bits
+
+    def reset(self, position: float) -> None:
+        self._vel.reset(position)
+        self._acc.reset(0.0)
+
+    def step(self, true_position: float) -> tuple[float, float, float]:
+        """One sample: (position, velocity, acceleration) as logged."""
+        analog = true_position + self.noise * self.rng.standard_normal()
+        v = self._vel.step(analog)
+        a = self._acc.step(v)
+        return (float(quantise(analog, self._lsb)), float(quantise(v, self._lsb_v)),
+                float(quantise(a, self._lsb_a)))
+
+
+@dataclass
+class PressureSensor:
+    """Pressure transducer: white noise, then a second-order conditioning filter, then the ADC.
+
+    ``noise`` RMS [Pa] before the filter; ``cutoff_hz`` of the conditioning
+    filter (30 Hz on the Ch. IV rig); ``lsb`` [Pa] of the ADC.
+    """
+
+    sample_time: float
+    cutoff_hz: float = 30.0
+    noise: float = 2000.0
+    lsb: float = 30.0
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(1))
+
+    def __post_init__(self) -> None:
+        self._filter = second_order_lowpass(self.sample_time, self.cutoff_hz)
+
+    def reset(self, pressure: float) -> None:
+        self._filter.reset(pressure)
+
+    def step(self, true_pressure: float) -> float:
+        y = self._filter.step(true_pressure + self.noise * self.rng.standard_normal())
+        return float(quantise(y, self.lsb))
