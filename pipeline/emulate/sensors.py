@@ -12,8 +12,9 @@ offline emulation; both give identical numbers.
 - Pressure transducer with a second-order low-pass conditioning filter
   (Butterworth, 30 Hz in Ch. IV sec. 6) and white noise.
 
-Continuous filters are discretised with the bilinear transform prewarped at
-the corner frequency (scipy.signal.bilinear_zpk via ``cont2discrete``).
+Continuous filters are discretised with the bilinear transform
+(scipy.signal.bilinear): low-pass filters prewarped at their corner, the
+differentiator not (its low-frequency gain must stay exact).
 """
 
 from __future__ import annotations
@@ -24,8 +25,12 @@ import numpy as np
 from scipy import signal
 
 
-def _bilinear(b_s: np.ndarray, a_s: np.ndarray, sample_time: float, prewarp_hz: float) -> tuple[np.ndarray, np.ndarray]:
+def _bilinear(b_s: np.ndarray, a_s: np.ndarray, sample_time: float,
+              prewarp_hz: float | None) -> tuple[np.ndarray, np.ndarray]:
     fs = 1.0 / sample_time
+    if prewarp_hz is None:
+        b_z, a_z = signal.bilinear(b_s, a_s, fs=fs)
+        return np.asarray(b_z, float), np.asarray(a_z, float)
     # Prewarp so the discrete corner sits exactly at prewarp_hz.
     w = 2 * np.pi * prewarp_hz
     k = w / np.tan(w / (2 * fs))
@@ -85,7 +90,9 @@ def analog_differentiator(sample_time: float, cutoff_hz: float = 50.0) -> Discre
     and acceleration from the velocity signal, both rolled off at 50 Hz.
     """
     wc = 2 * np.pi * cutoff_hz
-    b, a = _bilinear(np.array([wc, 0.0]), np.array([1.0, wc]), sample_time, cutoff_hz)
+    # No prewarp: it would scale the low-frequency slope (the velocity itself)
+    # by (w T/2)/tan(w T/2), 0.8% at 50 Hz and 1 kHz; the corner moves instead.
+    b, a = _bilinear(np.array([wc, 0.0]), np.array([1.0, wc]), sample_time, None)
     return DiscreteFilter(b, a)
 
 
