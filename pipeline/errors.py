@@ -35,3 +35,12 @@ class SimulationError(PipelineError):
     """A simulation diverged or produced non-finite values."""
 
     exit_code = EXIT_INTERNAL
+
+
+class UnitError(BadInputError):
+    """A unit string is unknown, malformed or of the wrong dimension."""
+
+    def __init__(self, unit: str, reason: str = "unknown unit") -> None:
+        super().__init__(f"unit {unit!r}: {reason}")
+        self.unit = unit
+        self.reason = reason
