@@ -160,10 +160,13 @@ def parse_unit(unit: str) -> ParsedUnit:
         stem = match.group("stem") or match.group("stem2")
         qualifier = (match.group("paren") or match.group("word")).lower()
         parsed = _pressure_or_none(stem)
-        if parsed is None:
-            if qualifier in ("gauge", "absolute", "abs"):
-                raise UnitError(unit, "gauge/absolute qualifiers apply to pressure units only")
-        else:
+        if parsed is None and qualifier in ("gauge", "absolute", "abs"):
+            try:
+                _parse_plain(stem)
+            except UnitError as exc:  # name the whole string, not the stem
+                raise UnitError(unit, exc.reason) from exc
+            raise UnitError(unit, "gauge/absolute qualifiers apply to pressure units only")
+        if parsed is not None:  # else "kg a": the letter may be a unit; parse the whole
             gauge = qualifier in ("gauge", "g")
             absolute = not gauge
     if parsed is None:

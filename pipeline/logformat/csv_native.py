@@ -12,7 +12,6 @@ stage's business.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import re
@@ -21,7 +20,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Log
@@ -94,6 +92,23 @@ def write_csv(log: Log, path: str | os.PathLike[str], *, decimals: Mapping[str, 
     return Path(path)
 
 
+def _parse_rows(rows: list[str], width: int, path: Any) -> np.ndarray:
+    # Python's float() is correctly rounded, so repr-written numbers come back
+    # bit-exact (pandas' fast parser does not promise that).
+    if rows and rows[-1] == "":
+        rows = rows[:-1]
+    table = np.empty((len(rows), width))
+    for i, row in enumerate(rows):
+        fields = row.split(",")
+        if len(fields) != width:
+            raise BadInputError(f"{path}: data row {i + 1} has {len(fields)} fields, the header {width}")
+        try:
+            table[i] = [float(f) if f else np.nan for f in fields]
+        except ValueError as exc:
+            raise BadInputError(f"{path}: data row {i + 1}: {exc}") from exc
+    return table
+
+
 def read_csv_native(path: str | os.PathLike[str]) -> Log:
     """Read a file written by :func:`write_csv` back into a :class:`Log`.
 
@@ -132,14 +147,10 @@ def read_csv_native(path: str | os.PathLike[str]) -> Log:
     if unknown or len(set(names)) != len(names):
         raise BadInputError(f"{path}: unknown or repeated channels in the header: {unknown or names}")
 
-    body = "\n".join(lines[n_comments + 1 :])
-    if body.strip():
-        table = pd.read_csv(
-            io.StringIO(body), header=None, names=header, dtype=float, float_precision="round_trip"
-        ).to_numpy(dtype=float)
-    else:
-        table = np.empty((0, len(header)))
+    table = _parse_rows(lines[n_comments + 1 :], len(header), path)
     time = to_si(table[:, 0], parsed[0].group("unit"), expect="s")
+    if np.isnan(time).any():
+        raise BadInputError(f"{path}: a row has no time")
     columns = [n for n in CHANNELS if n in names]
     frame = empty_frame(time, columns)
     for j, match in enumerate(parsed[1:], start=1):
