@@ -1,0 +1,493 @@
+"""Ch. III pneumatic servo emulator: closed loop of SMC, energy observer, sensors and the truth plant.
+
+One experiment = one closed-loop run of the Festo axis at 1 kHz (Ch. III sec. 5)::
+
+    reference (sine / square / sweep) -> sliding-mode controller (Ch. III eqs. 19-26)
+        fed by position, the analog velocity and acceleration channels, and
+        pressures from the SDE-16 sensors (mode "sensors") or from the
+        energy-based observer (mode "observer")
+    -> signed valve area -> spool command (area_to_spool) + 100 Hz dither
+    -> truth plant (:mod:`pipeline.emulate.pneumatic_plant`) with the effects the
+       observer and the controller do not model.
+
+The energy-based observer (Ch. III eq. 4) runs online in both modes from
+101325 Pa in both chambers at t = 0 (Ch. III sec. 6, Fig. 3-4).  Before t = 0
+the plant is settled for ``PREROLL`` seconds holding its initial position (the
+SMC fed by the true pressures: this phase is an emulator device, not logged),
+starting from the static null-leak equilibrium of the valve
+(:func:`static_equilibrium`); so the truth starts pressurised at an
+equilibrium while the observer starts at atmospheric.
+
+Logged channels (``pipeline.log.CHANNELS``): position, velocity, acceleration
+(Midori LP-150F potentiometer, 20 um RMS noise, 16-bit ADC over 150 mm, two
+50 Hz analog differentiators), position_desired, pressure_a / pressure_b
+(sensors mode only), pressure_supply (constant, the regulator set point),
+valve_area (the controller's commanded signed geometric area: what the
+observer is fed), spool_command, spool_position; truth/ position, velocity,
+acceleration, pressure_a/b, temperature_a/b, valve_area (effective, Cd
+included), force_disturbance; estimate/pressure_a/b.
+
+Pressure transducers (Festo SDE-16-10V/20mA through the PCI-6031E):
+piezoresistive, 0..10 bar gauge -> 0..10 V, a few-ms response; modelled as a
+2nd-order Butterworth of 100 Hz (sensor plus conditioning), 500 Pa RMS noise
+(0.05% of the 1 MPa span) and the 16-bit card over +/-10 V (30.5 Pa LSB).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+
+from pipeline import __version__
+from pipeline.emulate.experiment import Experiment
+from pipeline.emulate.pneumatic_plant import (
+    IMA,
+    IMB,
+    IPA,
+    IPB,
+    IS,
+    IV,
+    IX,
+    PlantParameters,
+    PneumaticTruthEffects,
+    TruthPlant,
+    initial_state,
+    plant_parameters,
+    plant_rhs,
+    valve_effective_area,
+)
+from pipeline.emulate.sensors import PositionSensor, PressureSensor
+from pipeline.errors import ParameterError, SimulationError
+from pipeline.log import CHANNELS, Log
+from pipeline.physics.chamber import chamber_volumes
+from pipeline.physics.load import pneumatic_force
+from pipeline.physics.params import (
+    CylinderGeometry,
+    GasProperties,
+    LoadParameters,
+    PneumaticRig,
+    ValveParameters,
+)
+from pipeline.physics.valve import area_to_spool
+
+__all__ = ["KINDS", "EXPERIMENTS", "PneumaticTruthEffects", "simulate", "rig", "static_equilibrium",
+           "reference_trajectory", "disturbance_force", "PREROLL"]
+
+KINDS: tuple[str, ...] = ("pneumatic_servo",)
+
+#: Settling time before t = 0 holding the initial position [s].
+PREROLL = 1.5
+#: Mid-stroke of the 150 mm slide [m]: the centre of every reference.
+MID_STROKE = 0.075
+#: Pressure transducer model (see module docstring).
+PRESSURE_SENSOR_CUTOFF_HZ = 100.0
+PRESSURE_SENSOR_NOISE = 500.0
+PRESSURE_SENSOR_LSB = 1.0e6 / 10.0 * 20.0 / 2**16
+#: Spool position feedback of the MPYE (analog 0..10 V over the +/-1 mm stroke): noise and LSB [m].
+SPOOL_SENSOR_NOISE = 2e-6
+SPOOL_SENSOR_LSB = 2e-3 / 2**16
+#: Initial observer pressure in both chambers (Ch. III sec. 6: "set to atmosphere pressure (101 kPa)").
+OBSERVER_INITIAL_PRESSURE = 101325.0
+
+
+# --------------------------------------------------------------------------------------------
+# Rig
+# --------------------------------------------------------------------------------------------
+
+def _fallback_rig() -> PneumaticRig:
+    """Nominal Ch. III rig values, used only if ``physics.params.load_rig`` is unavailable."""
+    return PneumaticRig(
+        name="festo_slt20", atmospheric_pressure=101325.0, supply_pressure=721325.0,
+        gas=GasProperties(gas_constant=287.05, gamma=1.4, temperature=293.15),
+        cylinder=CylinderGeometry(area_a=3.1e-4, area_b=2.6e-4, rod_area=0.5e-4, stroke=0.15,
+                                  dead_volume_a=2e-6, dead_volume_b=2e-6),
+        load=LoadParameters(mass=3.6, viscous_friction=40.0, coulomb_friction=8.0),
+        valve=ValveParameters(discharge_coefficient=0.7, max_area=2e-6, max_spool=1e-3, overlap=0.0,
+                              bandwidth=100.0),
+    )
+
+
+def rig(name: str = "festo_slt20") -> PneumaticRig:
+    """The nominal rig (what the observer and controller know)."""
+    try:
+        from pipeline.physics.params import load_rig
+    except ImportError:
+        return _fallback_rig()
+    try:
+        loaded = load_rig(name)
+    except (ParameterError, FileNotFoundError):
+        if name != "festo_slt20":
+            raise
+        return _fallback_rig()
+    if not isinstance(loaded, PneumaticRig):
+        raise ParameterError(f"rig {name!r} is not a pneumatic rig")
+    return loaded
+
+
+# --------------------------------------------------------------------------------------------
+# Controller, observer and references (TEMPORARY stand-ins until control/ and observe/ land)
+# --------------------------------------------------------------------------------------------
+
+def _flow_per_area(p_up: float, p_down: float, rig_: PneumaticRig) -> float:
+    from pipeline.physics.orifice import orifice_mass_flow
+
+    g = rig_.gas
+    return float(orifice_mass_flow(rig_.valve.discharge_coefficient, p_up, p_down, g.temperature,
+                                   g.gas_constant, g.gamma))
+
+
+def _smc_area(x, v, a, xd, vd, ad, jd, pa, pb, rig_, lam=40.0, k=1.0e-6, phi=5.0):
+    """TEMPORARY: Ch. III eqs. (20), (24)-(26) until control.pneumatic_smc_area lands."""
+    cyl, g = rig_.cylinder, rig_.gas
+    va, vb = chamber_volumes(x, cyl)
+    e, de, dde = x - xd, v - vd, a - ad
+    s = dde + 2 * lam * de + lam * lam * e
+    num = (g.gamma * v * (pa * cyl.area_a ** 2 / va + pb * cyl.area_b ** 2 / vb) + rig_.load.viscous_friction * a
+           + rig_.load.mass * (jd - 2 * lam * dde - lam * lam * de))
+    ps, patm = rig_.supply_pressure, rig_.atmospheric_pressure
+    if num >= 0:
+        den = g.gamma * g.gas_constant * g.temperature * (
+            _flow_per_area(ps, pa, rig_) * cyl.area_a / va + _flow_per_area(pb, patm, rig_) * cyl.area_b / vb)
+    else:
+        den = g.gamma * g.gas_constant * g.temperature * (
+            _flow_per_area(pa, patm, rig_) * cyl.area_a / va + _flow_per_area(ps, pb, rig_) * cyl.area_b / vb)
+    aeq = num / den if den > 0 else 0.0
+    sat = max(-1.0, min(1.0, s / phi))
+    return float(np.clip(aeq - k * sat, -rig_.valve.max_area, rig_.valve.max_area))
+
+
+def _observer_step(pa, pb, x, v, area, ps, dt, rig_):
+    """TEMPORARY: Ch. III eq. (4) (isothermal, forward Euler) until observe.energy_step_pneumatic lands."""
+    from pipeline.physics.orifice import valve_chamber_mass_flow
+
+    cyl, g = rig_.cylinder, rig_.gas
+    va, vb = chamber_volumes(x, cyl)
+    cd = rig_.valve.discharge_coefficient
+    patm = rig_.atmospheric_pressure
+    ma = valve_chamber_mass_flow(area, cd, pa, ps, patm, g.temperature, g.gas_constant, g.gamma)
+    mb = valve_chamber_mass_flow(-area, cd, pb, ps, patm, g.temperature, g.gas_constant, g.gamma)
+    dpa = (g.gas_constant * g.temperature * ma - pa * cyl.area_a * v) / va
+    dpb = (g.gas_constant * g.temperature * mb + pb * cyl.area_b * v) / vb
+    return pa + dt * dpa, pb + dt * dpb
+
+
+# --------------------------------------------------------------------------------------------
+# References and disturbance
+# --------------------------------------------------------------------------------------------
+
+def _sine(t: float, amplitude: float, freq: float):
+    w = 2 * math.pi * freq
+    s, c = math.sin(w * t), math.cos(w * t)
+    return amplitude * s, amplitude * w * c, -amplitude * w * w * s, -amplitude * w ** 3 * c
+
+
+def _log_chirp(t: float, amplitude: float, f0: float, f1: float, duration: float):
+    """Logarithmic sine sweep x = A sin(phi), phi' = 2 pi f0 exp(beta t), beta = ln(f1/f0)/T."""
+    beta = math.log(f1 / f0) / duration
+    w = 2 * math.pi * f0 * math.exp(beta * t)
+    phi = 2 * math.pi * f0 * (math.exp(beta * t) - 1.0) / beta
+    d1, d2, d3 = w, beta * w, beta * beta * w
+    s, c = math.sin(phi), math.cos(phi)
+    return (amplitude * s, amplitude * c * d1, amplitude * (-s * d1 * d1 + c * d2),
+            amplitude * (-c * d1 ** 3 - 3 * s * d1 * d2 + c * d3))
+
+
+def _square(t: float, amplitude: float, freq: float, corner_hz: float):
+    """Square wave through a critically damped 3rd-order filter (w^3/(s+w)^3), exact derivatives.
+
+    The filter makes the step reference differentiable three times, as the SMC
+    (eq. 24) needs the jerk; each edge contributes the 3rd-order step response.
+    """
+    w = 2 * math.pi * corner_hz
+    half = 0.5 / freq
+    n_edges = int(math.floor(t / half))
+    out = np.zeros(4)
+    # level starts at 0 (the initial position) and jumps to +A at t = 0, then alternates +/-2A
+    for k in range(n_edges + 1):
+        tk = t - k * half
+        jump = amplitude if k == 0 else (-2 * amplitude if k % 2 == 1 else 2 * amplitude)
+        if w * tk > 60.0:  # edge fully settled (e^-60 q^2 ~ 1e-23)
+            out[0] += jump
+            continue
+        q = w * tk
+        e = math.exp(-q)
+        out[0] += jump * (1 - e * (1 + q + q * q / 2))
+        out[1] += jump * w * e * q * q / 2
+        out[2] += jump * w * w * e * (q - q * q / 2)
+        out[3] += jump * w ** 3 * e * (1 - 2 * q + q * q / 2)
+    return tuple(float(v) for v in out)
+
+
+def reference_trajectory(exp: Experiment) -> Callable[[float], tuple[float, float, float, float]]:
+    """t -> (x_d, v_d, a_d, j_d) about mid-stroke for the experiment's reference settings."""
+    st = exp.settings
+    centre = st.get("centre", MID_STROKE)
+    shape = st["reference"]
+    amp = st["amplitude"]
+    if shape == "sine":
+        f = st["frequency"]
+        return lambda t: _offset(_sine(t, amp, f), centre)
+    if shape == "square":
+        f = st["frequency"]
+        corner = st.get("filter_corner_hz", 5.0)
+        return lambda t: _offset(_square(t, amp, f, corner), centre)
+    if shape == "sweep":
+        f0, f1 = st["frequency_start"], st["frequency_end"]
+        dur = exp.duration
+        return lambda t: _offset(_log_chirp(t, amp, f0, f1, dur), centre)
+    raise ParameterError(f"experiment {exp.name}: unknown reference {shape!r}")
+
+
+def _offset(xvaj, centre):
+    return (xvaj[0] + centre, xvaj[1], xvaj[2], xvaj[3])
+
+
+def disturbance_force(t: np.ndarray | float, windows, amplitude: float, ramp: float):
+    """External 'hand' force [N]: raised-cosine ramps of ``ramp`` s, plateau ``amplitude`` inside each window."""
+    t = np.asarray(t, dtype=float)
+    f = np.zeros_like(t)
+    for start, end in windows:
+        up = np.clip((t - start) / ramp, 0.0, 1.0)
+        down = np.clip((end - t) / ramp, 0.0, 1.0)
+        f += amplitude * 0.5 * (1 - np.cos(np.pi * np.minimum(up, down)))
+    return f
+
+
+# --------------------------------------------------------------------------------------------
+# Initial equilibrium
+# --------------------------------------------------------------------------------------------
+
+def static_equilibrium(p: PlantParameters, position: float) -> tuple[float, float, float]:
+    """(P_a, P_b, spool) [Pa, Pa, m] where the piston at ``position`` is at rest with no net flow.
+
+    Mass balance of each chamber through the valve (the clearance leak at null:
+    supply -> chamber -> exhaust, plus the opening of a small spool offset)
+    and zero net pressure force on the piston; gas at the wall temperature.
+    Nested 1-D solves: for a spool offset each chamber's pressure is the root
+    of its (monotone) mass balance, Gauss-Seidel over the piston-seal leak; the
+    offset is the root of the net force.  The null pressure of an equal-leak
+    valve does not depend on the leak size, so with the valve leak switched
+    off a vanishing leak (1e-12 m^2, piston leak ignored) gives the same
+    pressurised start (the piston leak alone would end at atmospheric).
+    """
+    from scipy.optimize import brentq
+
+    q = p if p.valve_leak_area > 0.0 else p._replace(valve_leak_area=1e-12, piston_leak_area=0.0)
+    lo, hi = q.atmospheric_pressure * (1 + 1e-9), q.supply_pressure * (1 - 1e-9)
+
+    def pressures(s: float) -> tuple[float, float]:
+        area = valve_effective_area(s, q)
+        pa = pb = 0.62 * q.supply_pressure
+        for _ in range(60):
+            pa_old, pb_old = pa, pb
+            pa = brentq(lambda x: plant_rhs(initial_state(position, x, pb, q, spool=s), s, 0.0, area, q)[IMA],
+                        lo, hi, xtol=1e-6)
+            pb = brentq(lambda x: plant_rhs(initial_state(position, pa, x, q, spool=s), s, 0.0, area, q)[IMB],
+                        lo, hi, xtol=1e-6)
+            if abs(pa - pa_old) < 1e-3 and abs(pb - pb_old) < 1e-3:
+                break
+        return pa, pb
+
+    def net_force(s: float) -> float:
+        pa, pb = pressures(s)
+        return pneumatic_force(pa, pb, q.atmospheric_pressure, q.cylinder)
+
+    span = 0.3 * q.valve.max_spool
+    try:
+        s0 = brentq(net_force, -span, span, xtol=1e-12)
+    except ValueError as exc:
+        raise SimulationError(f"no static equilibrium of the pneumatic plant at x = {position}") from exc
+    pa0, pb0 = pressures(s0)
+    return float(pa0), float(pb0), float(s0)
+
+
+# --------------------------------------------------------------------------------------------
+# Experiments
+# --------------------------------------------------------------------------------------------
+
+def _sine_exp(name, mode, figures, freq, amp=0.030, duration=8.0, seed=0, extra=None, desc=None):
+    settings = {"reference": "sine", "frequency": freq, "amplitude": amp}
+    settings.update(extra or {})
+    return Experiment(
+        name=name, rig="festo_slt20", kind="pneumatic_servo", mode=mode, figures=figures,
+        duration=duration, seed=seed,
+        description=desc or f"{freq:g} Hz sine, {amp * 1e3:g} mm about mid-stroke, SMC fed by the {mode}",
+        settings=settings)
+
+
+def _square_exp(name, mode, figures, freq, amp=0.030, duration=8.0, seed=0):
+    return Experiment(
+        name=name, rig="festo_slt20", kind="pneumatic_servo", mode=mode, figures=figures,
+        duration=duration, seed=seed,
+        description=f"{freq:g} Hz square wave, +/-{amp * 1e3:g} mm about mid-stroke (5 Hz 3rd-order "
+                    f"reference filter), SMC fed by the {mode}",
+        settings={"reference": "square", "frequency": freq, "amplitude": amp, "filter_corner_hz": 5.0})
+
+
+#: Disturbance of Fig. 3-7: a hand push in two windows (Ch. III sec. 6).
+DISTURBANCE_WINDOWS = ((1.2, 2.8), (5.2, 6.5))
+
+EXPERIMENTS: list[Experiment] = [
+    _sine_exp("pneu_sine_0p5hz_sensors", "sensors", ("3-3",), 0.5, seed=301),
+    _sine_exp("pneu_sine_0p5hz_observer", "observer", (), 0.5, seed=302),
+    _sine_exp("pneu_sine_2hz_sensors", "sensors", ("3-4",), 2.0, seed=303),
+    _sine_exp("pneu_sine_3hz_sensors", "sensors", ("3-5",), 3.0, seed=304),
+    _square_exp("pneu_square_1hz_sensors", "sensors", ("3-6",), 1.0, seed=305),
+    _sine_exp("pneu_sine_2hz_disturbance_sensors", "sensors", ("3-7",), 2.0, seed=306,
+              extra={"disturbance_windows": [list(w) for w in DISTURBANCE_WINDOWS],
+                     "disturbance_amplitude": 30.0, "disturbance_ramp": 0.15},
+              desc="2 Hz sine, 30 mm, with a 30 N hand push (0.15 s raised-cosine ramps) "
+                   "during 1.2-2.8 s and 5.2-6.5 s; SMC fed by the sensors"),
+    _sine_exp("pneu_sine_0p25hz_sensors", "sensors", ("3-8",), 0.25, duration=10.0, seed=307),
+    _sine_exp("pneu_sine_0p25hz_observer", "observer", ("3-8",), 0.25, duration=10.0, seed=308),
+    _sine_exp("pneu_sine_2p5hz_sensors", "sensors", ("3-9",), 2.5, seed=309),
+    _sine_exp("pneu_sine_2p5hz_observer", "observer", ("3-9",), 2.5, seed=310),
+    _square_exp("pneu_square_0p5hz_sensors", "sensors", ("3-10",), 0.5, seed=311),
+    _square_exp("pneu_square_0p5hz_observer", "observer", ("3-10",), 0.5, seed=312),
+    Experiment(
+        name="pneu_sweep_observer", rig="festo_slt20", kind="pneumatic_servo", mode="observer",
+        figures=("3-11",), duration=30.0, seed=313,
+        description="logarithmic sine sweep 0.5 -> 10 Hz in 30 s, 10 mm about mid-stroke, SMC fed by the observer",
+        settings={"reference": "sweep", "amplitude": 0.010, "frequency_start": 0.5, "frequency_end": 10.0}),
+]
+
+
+# --------------------------------------------------------------------------------------------
+# Closed loop
+# --------------------------------------------------------------------------------------------
+
+_SENSOR_COLUMNS = ("position", "velocity", "acceleration", "position_desired", "pressure_a", "pressure_b",
+                   "pressure_supply", "valve_area", "spool_command", "spool_position")
+_TRUTH_COLUMNS = ("truth/position", "truth/velocity", "truth/acceleration", "truth/pressure_a",
+                  "truth/pressure_b", "truth/temperature_a", "truth/temperature_b", "truth/valve_area",
+                  "truth/force_disturbance")
+_ESTIMATE_COLUMNS = ("estimate/pressure_a", "estimate/pressure_b")
+
+
+def simulate(experiment: Experiment, effects: PneumaticTruthEffects | None = None) -> Log:
+    """Run one Ch. III closed-loop experiment and return its canonical log."""
+    if experiment.kind not in KINDS:
+        raise ParameterError(f"experiment {experiment.name}: kind {experiment.kind!r} is not pneumatic")
+    if experiment.mode not in ("sensors", "observer"):
+        raise ParameterError(f"experiment {experiment.name}: mode {experiment.mode!r} not supported "
+                             "by the pneumatic servo (sensors or observer)")
+    effects = PneumaticTruthEffects() if effects is None else effects
+    nominal = rig(experiment.rig)
+    dt = 1.0 / experiment.sample_rate
+    n_sub = 20
+    params = plant_parameters(nominal, effects, experiment.seed, substep=dt / n_sub)
+    st = experiment.settings
+    reference = reference_trajectory(experiment)
+    centre = st.get("centre", MID_STROKE)
+    windows = [tuple(w) for w in st.get("disturbance_windows", ())]
+    f_amp = float(st.get("disturbance_amplitude", 0.0))
+    f_ramp = float(st.get("disturbance_ramp", 0.15))
+
+    n = int(round(experiment.duration * experiment.sample_rate)) + 1
+    n_pre = int(round(PREROLL * experiment.sample_rate))
+    time = np.arange(n) * dt
+    force = disturbance_force(time, windows, f_amp, f_ramp) if windows else np.zeros(n)
+
+    seed = experiment.seed
+    pos_sensor = PositionSensor(dt, rng=np.random.default_rng([seed, 1]))
+    pa_sensor = PressureSensor(dt, cutoff_hz=PRESSURE_SENSOR_CUTOFF_HZ, noise=PRESSURE_SENSOR_NOISE,
+                               lsb=PRESSURE_SENSOR_LSB, rng=np.random.default_rng([seed, 2]))
+    pb_sensor = PressureSensor(dt, cutoff_hz=PRESSURE_SENSOR_CUTOFF_HZ, noise=PRESSURE_SENSOR_NOISE,
+                               lsb=PRESSURE_SENSOR_LSB, rng=np.random.default_rng([seed, 3]))
+    spool_rng = np.random.default_rng([seed, 4])
+
+    pa0, pb0, s0 = static_equilibrium(params, centre)
+    plant = TruthPlant(params, initial_state(centre, pa0, pb0, params, spool=s0), dt, n_sub)
+    pos_sensor.reset(centre)
+    pa_sensor.reset(pa0)
+    pb_sensor.reset(pb0)
+    ps = nominal.supply_pressure
+    dither_w = 2 * math.pi * effects.dither_frequency_hz
+    valve = nominal.valve
+
+    def spool_command(area: float, t: float) -> float:
+        return area_to_spool(area, valve) + effects.dither_amplitude * math.sin(dither_w * t)
+
+    # Settle holding the initial position (controller on the true pressures; not logged).
+    for k in range(n_pre):
+        t = (k - n_pre) * dt
+        y = plant.y
+        xm, vm, am = pos_sensor.step(y[IX])
+        pa_sensor.step(y[IPA])
+        pb_sensor.step(y[IPB])
+        area = _smc_area(xm, vm, am, centre, 0.0, 0.0, 0.0, y[IPA], y[IPB], nominal)
+        plant.step(spool_command(area, t))
+
+    cols: dict[str, np.ndarray] = {c: np.empty(n) for c in _SENSOR_COLUMNS + _TRUTH_COLUMNS + _ESTIMATE_COLUMNS}
+    pa_hat = pb_hat = OBSERVER_INITIAL_PRESSURE
+    use_sensors = experiment.mode == "sensors"
+    for k in range(n):
+        t = time[k]
+        y = plant.y
+        xm, vm, am = pos_sensor.step(y[IX])
+        pam = pa_sensor.step(y[IPA])
+        pbm = pb_sensor.step(y[IPB])
+        xd, vd, ad, jd = reference(t)
+        if use_sensors:
+            area = _smc_area(xm, vm, am, xd, vd, ad, jd, pam, pbm, nominal)
+        else:
+            area = _smc_area(xm, vm, am, xd, vd, ad, jd, pa_hat, pb_hat, nominal)
+        u = spool_command(area, t)
+        ta, tb = plant.temperatures()
+        cols["position"][k], cols["velocity"][k], cols["acceleration"][k] = xm, vm, am
+        cols["position_desired"][k] = xd
+        cols["pressure_a"][k], cols["pressure_b"][k] = pam, pbm
+        cols["pressure_supply"][k] = ps
+        cols["valve_area"][k] = area
+        cols["spool_command"][k] = u
+        s_meas = y[IS] + SPOOL_SENSOR_NOISE * spool_rng.standard_normal()
+        cols["spool_position"][k] = round(s_meas / SPOOL_SENSOR_LSB) * SPOOL_SENSOR_LSB
+        cols["truth/position"][k], cols["truth/velocity"][k] = y[IX], y[IV]
+        cols["truth/acceleration"][k] = plant.acceleration(u, force[k])
+        cols["truth/pressure_a"][k], cols["truth/pressure_b"][k] = y[IPA], y[IPB]
+        cols["truth/temperature_a"][k], cols["truth/temperature_b"][k] = ta, tb
+        cols["truth/valve_area"][k] = plant.valve_area()
+        cols["truth/force_disturbance"][k] = force[k]
+        cols["estimate/pressure_a"][k], cols["estimate/pressure_b"][k] = pa_hat, pb_hat
+        # observer: integrate over the coming sample with the data of this one
+        pa_hat, pb_hat = _observer_step(pa_hat, pb_hat, xm, vm, area, ps, dt, nominal)
+        plant.step(u, force[k], force[k + 1] if k + 1 < n else force[k])
+
+    if not use_sensors:
+        del cols["pressure_a"], cols["pressure_b"]
+    for name in cols:
+        if name not in CHANNELS:  # pragma: no cover - guarded by the tests
+            raise SimulationError(f"pneumatic emulator produced a non-canonical channel {name!r}")
+        if not np.all(np.isfinite(cols[name])):
+            raise SimulationError(f"experiment {experiment.name}: channel {name} is not finite")
+    data = pd.DataFrame(cols, index=pd.Index(time, name="time"))
+    metadata = _metadata(experiment, effects, params, (pa0, pb0, s0))
+    return Log(data=data, metadata=metadata)
+
+
+def _metadata(exp: Experiment, effects: PneumaticTruthEffects, params: PlantParameters,
+              equilibrium: tuple[float, float, float]) -> dict[str, Any]:
+    import json
+
+    md: dict[str, Any] = {
+        "rig": exp.rig, "experiment": exp.name, "kind": exp.kind, "mode": exp.mode,
+        "figures": ",".join(exp.figures), "seed": exp.seed, "duration": exp.duration,
+        "sample_rate": exp.sample_rate, "description": exp.description,
+        "software_version": __version__, "truth_effects": effects.to_json(),
+        "preroll": PREROLL,
+        "observer_initial_pressure": OBSERVER_INITIAL_PRESSURE,
+        "truth_scatter": json.dumps({"mass": params.load.mass, "viscous_friction": params.load.viscous_friction,
+                                     "coulomb_friction": params.load.coulomb_friction,
+                                     "discharge_coefficient": params.valve.discharge_coefficient}, sort_keys=True),
+        "preroll_start_equilibrium": json.dumps({"pressure_a": equilibrium[0], "pressure_b": equilibrium[1],
+                                                 "spool": equilibrium[2]}),
+        "pressure_sensor": json.dumps({"cutoff_hz": PRESSURE_SENSOR_CUTOFF_HZ, "noise": PRESSURE_SENSOR_NOISE,
+                                       "lsb": PRESSURE_SENSOR_LSB}),
+    }
+    for key, value in exp.settings.items():
+        md[key] = value if isinstance(value, (int, float, str)) else json.dumps(value)
+    return md
