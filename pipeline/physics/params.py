@@ -263,6 +263,8 @@ _SCHEMAS: dict[str, dict[str, dict[str, _Spec]]] = {
         "valve": _VALVE,
     },
 }
+_BY_DIAMETER = ("bore", "rod_diameter")
+_BY_AREA = ("area_a", "area_b", "rod_area")
 _META_KEYS = {"kind", "name", "description", "base"}
 _PRESSURE_KEYS = {("", "supply_pressure"), ("propellant", "tank_pressure")}
 _TEMPERATURE_DIFFERENCE_KEYS = {("products", "wall_temperature_difference")}
@@ -439,6 +441,11 @@ def _read_chain(path: Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, Any]
     merged_meta.pop("name", None)
     if "name" in meta:
         merged_meta["name"] = meta["name"]
+    # a file that gives the piston by areas replaces a base that gives it by diameters, and back
+    for mine, theirs in ((_BY_AREA, _BY_DIAMETER), (_BY_DIAMETER, _BY_AREA)):
+        if any(("cylinder", k) in entries for k in mine):
+            base_entries = {key: item for key, item in base_entries.items()
+                            if not (key[0] == "cylinder" and key[1] in theirs)}
     return merged_meta, {**base_entries, **entries}
 
 
@@ -516,7 +523,8 @@ def _cylinder(values: dict[tuple[str, str], float], entries: dict[tuple[str, str
     by_diameter = get("bore") is not None or get("rod_diameter") is not None
     by_area = get("area_a") is not None or get("area_b") is not None or get("rod_area") is not None
     if by_diameter and by_area:
-        raise _error(path_of("bore"), "cylinder.bore", "give either bore/rod_diameter or area_a/area_b, not both")
+        key = next(k for k in (*_BY_AREA, *_BY_DIAMETER) if get(k) is not None)
+        raise _error(path_of(key), f"cylinder.{key}", "give either bore/rod_diameter or area_a/area_b, not both")
     if by_diameter:
         for key in ("bore", "rod_diameter"):
             if get(key) is None:
