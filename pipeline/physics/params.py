@@ -139,6 +139,16 @@ class ProductGasParameters(NamedTuple):
     ``exhaust_temperature``, so njit code can evaluate eq. 43 without CoolProp).
     They default to NaN so that a hand-built tuple that forgets them poisons
     every result instead of silently using a wrong enthalpy.
+
+    Heat loss, eq. (44): Q = (k_ch A / l)(T_high - T_atm) with T_high held
+    constant (text).  Table 2-1's "K_ch = 0.1" has no unit and eq. (44) needs
+    A/l as well; the rigs read it as the lumped conductance k_ch A/l = 0.1 W/K
+    (``chamber_heat_loss``) and take T_high - T_atm = T_ex - 293.15 K = 146.85 K
+    (``wall_temperature_difference``), so Q = 14.7 W per gas volume:
+    -16 kPa/s in the 300 cm3 vessel, -83 kPa/s in 58 cm3, -331 kPa/s in 14.5 cm3
+    (with gamma = 1.327).  Being constant, it does not stop when the gas has
+    cooled; a caller simulating long idle spans should switch it off once the
+    chamber is back near ambient (e.g. P <= P_atm).
     """
 
     gas: GasProperties  # R_m, gamma, temperature of the gas at the valves
