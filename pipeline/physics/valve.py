@@ -93,8 +93,9 @@ def spool_acceleration(spool_position, spool_velocity, coil_force, spool, rest_v
     m s'' = F - c s' - k s - F_c sgn(s'), with Karnopp stiction: while
     |s'| < ``rest_velocity`` and the net applied force |F - k s| is below F_c
     the friction cancels it (acceleration 0).  At the stops (+/- travel_limit)
-    the spool cannot accelerate further outwards.  The coil force is clipped to
-    +/- ``spool.max_force``.  With F_c > 0 a fixed-step explicit solver rarely
+    the spool cannot accelerate further outwards (the integrator must clip the
+    position and zero the outward velocity there, as :func:`spool_step` does).
+    The coil force is clipped to +/- ``spool.max_force``.  With F_c > 0 a fixed-step explicit solver rarely
     lands inside the stiction window; use :func:`spool_step` to simulate
     sticking faithfully.
     """
