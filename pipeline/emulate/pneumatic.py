@@ -41,6 +41,7 @@ from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
+from numba import njit
 
 from pipeline import __version__
 from pipeline.emulate.experiment import Experiment
@@ -73,6 +74,9 @@ from pipeline.physics.params import (
     ValveParameters,
 )
 from pipeline.physics.valve import area_to_spool
+from pipeline.control.smc import (PneumaticSlidingModeController, SlidingModeGains, sine_reference,
+                                  square_reference, sweep_reference)
+from pipeline.observe.energy import energy_step_pneumatic
 
 __all__ = ["KINDS", "EXPERIMENTS", "PneumaticTruthEffects", "simulate", "rig", "static_equilibrium",
            "reference_trajectory", "disturbance_force", "PREROLL"]
@@ -129,121 +133,59 @@ def rig(name: str = "festo_slt20") -> PneumaticRig:
 
 
 # --------------------------------------------------------------------------------------------
-# Controller, observer and references (TEMPORARY stand-ins until control/ and observe/ land)
+# Controller gains, observer kernel, references
 # --------------------------------------------------------------------------------------------
 
-def _flow_per_area(p_up: float, p_down: float, rig_: PneumaticRig) -> float:
-    from pipeline.physics.orifice import orifice_mass_flow
-
-    g = rig_.gas
-    return float(orifice_mass_flow(rig_.valve.discharge_coefficient, p_up, p_down, g.temperature,
-                                   g.gas_constant, g.gamma))
-
-
-def _smc_area(x, v, a, xd, vd, ad, jd, pa, pb, rig_, lam=40.0, k=1.0e-6, phi=5.0):
-    """TEMPORARY: Ch. III eqs. (20), (24)-(26) until control.pneumatic_smc_area lands."""
-    cyl, g = rig_.cylinder, rig_.gas
-    va, vb = chamber_volumes(x, cyl)
-    e, de, dde = x - xd, v - vd, a - ad
-    s = dde + 2 * lam * de + lam * lam * e
-    num = (g.gamma * v * (pa * cyl.area_a ** 2 / va + pb * cyl.area_b ** 2 / vb) + rig_.load.viscous_friction * a
-           + rig_.load.mass * (jd - 2 * lam * dde - lam * lam * de))
-    ps, patm = rig_.supply_pressure, rig_.atmospheric_pressure
-    if num >= 0:
-        den = g.gamma * g.gas_constant * g.temperature * (
-            _flow_per_area(ps, pa, rig_) * cyl.area_a / va + _flow_per_area(pb, patm, rig_) * cyl.area_b / vb)
-    else:
-        den = g.gamma * g.gas_constant * g.temperature * (
-            _flow_per_area(pa, patm, rig_) * cyl.area_a / va + _flow_per_area(ps, pb, rig_) * cyl.area_b / vb)
-    aeq = num / den if den > 0 else 0.0
-    sat = max(-1.0, min(1.0, s / phi))
-    return float(np.clip(aeq - k * sat, -rig_.valve.max_area, rig_.valve.max_area))
+#: Sliding-mode gains (the text gives none; chosen here, see ``SMC_GAINS_NOTE``).
+SMC_GAINS = SlidingModeGains(lambda_=30.0, k=1.0e-6, phi=10.0)
+SMC_GAINS_NOTE = (
+    "chosen like an experimenter tunes on the rig, on the emulator (sensors mode, 0.5 and 2 Hz sines): "
+    "lambda 30 1/s (double pole of the error dynamics at 4.8 Hz) and k/phi = 1e-7 m^2 per m/s^2 "
+    "(k 1e-6 m^2 = 42% of the full area, boundary layer 10 m/s^2 = ~6x the RMS noise of the measured "
+    "acceleration) are the largest values free of the ~15 Hz limit cycle that the 100 Hz spool loop, "
+    "the two 50 Hz differentiators and the tube delay cause (lambda 40 with k/phi 2e-7 hunts)")
 
 
-def _observer_step(pa, pb, x, v, area, ps, dt, rig_):
-    """TEMPORARY: Ch. III eq. (4) (isothermal, forward Euler) until observe.energy_step_pneumatic lands."""
-    from pipeline.physics.orifice import valve_chamber_mass_flow
-
-    cyl, g = rig_.cylinder, rig_.gas
-    va, vb = chamber_volumes(x, cyl)
-    cd = rig_.valve.discharge_coefficient
-    patm = rig_.atmospheric_pressure
-    ma = valve_chamber_mass_flow(area, cd, pa, ps, patm, g.temperature, g.gas_constant, g.gamma)
-    mb = valve_chamber_mass_flow(-area, cd, pb, ps, patm, g.temperature, g.gas_constant, g.gamma)
-    dpa = (g.gas_constant * g.temperature * ma - pa * cyl.area_a * v) / va
-    dpb = (g.gas_constant * g.temperature * mb + pb * cyl.area_b * v) / vb
-    return pa + dt * dpa, pb + dt * dpb
+def _flat_rig(r: PneumaticRig) -> np.ndarray:
+    """The rig's numbers as a float array (numba unboxes it in ~0.5 us, a rig with a name in ~100 us)."""
+    c, ld, vl, g = r.cylinder, r.load, r.valve, r.gas
+    return np.array([r.atmospheric_pressure, r.supply_pressure, g.gas_constant, g.gamma, g.temperature,
+                     c.area_a, c.area_b, c.rod_area, c.stroke, c.dead_volume_a, c.dead_volume_b,
+                     ld.mass, ld.viscous_friction, ld.coulomb_friction,
+                     vl.discharge_coefficient, vl.max_area, vl.max_spool, vl.overlap, vl.bandwidth], dtype=float)
 
 
-# --------------------------------------------------------------------------------------------
-# References and disturbance
-# --------------------------------------------------------------------------------------------
-
-def _sine(t: float, amplitude: float, freq: float):
-    w = 2 * math.pi * freq
-    s, c = math.sin(w * t), math.cos(w * t)
-    return amplitude * s, amplitude * w * c, -amplitude * w * w * s, -amplitude * w ** 3 * c
-
-
-def _log_chirp(t: float, amplitude: float, f0: float, f1: float, duration: float):
-    """Logarithmic sine sweep x = A sin(phi), phi' = 2 pi f0 exp(beta t), beta = ln(f1/f0)/T."""
-    beta = math.log(f1 / f0) / duration
-    w = 2 * math.pi * f0 * math.exp(beta * t)
-    phi = 2 * math.pi * f0 * (math.exp(beta * t) - 1.0) / beta
-    d1, d2, d3 = w, beta * w, beta * beta * w
-    s, c = math.sin(phi), math.cos(phi)
-    return (amplitude * s, amplitude * c * d1, amplitude * (-s * d1 * d1 + c * d2),
-            amplitude * (-c * d1 ** 3 - 3 * s * d1 * d2 + c * d3))
-
-
-def _square(t: float, amplitude: float, freq: float, corner_hz: float):
-    """Square wave through a critically damped 3rd-order filter (w^3/(s+w)^3), exact derivatives.
-
-    The filter makes the step reference differentiable three times, as the SMC
-    (eq. 24) needs the jerk; each edge contributes the 3rd-order step response.
-    """
-    w = 2 * math.pi * corner_hz
-    half = 0.5 / freq
-    n_edges = int(math.floor(t / half))
-    out = np.zeros(4)
-    # level starts at 0 (the initial position) and jumps to +A at t = 0, then alternates +/-2A
-    for k in range(n_edges + 1):
-        tk = t - k * half
-        jump = amplitude if k == 0 else (-2 * amplitude if k % 2 == 1 else 2 * amplitude)
-        if w * tk > 60.0:  # edge fully settled (e^-60 q^2 ~ 1e-23)
-            out[0] += jump
-            continue
-        q = w * tk
-        e = math.exp(-q)
-        out[0] += jump * (1 - e * (1 + q + q * q / 2))
-        out[1] += jump * w * e * q * q / 2
-        out[2] += jump * w * w * e * (q - q * q / 2)
-        out[3] += jump * w ** 3 * e * (1 - 2 * q + q * q / 2)
-    return tuple(float(v) for v in out)
+@njit(cache=True)
+def _observer_step(pa, pb, x, v, area, ps, dt, q):
+    """``observe.energy_step_pneumatic`` (Ch. III eq. 4) with the rig rebuilt from :func:`_flat_rig`."""
+    r = PneumaticRig("festo_slt20", q[0], q[1], GasProperties(q[2], q[3], q[4]),
+                     CylinderGeometry(q[5], q[6], q[7], q[8], q[9], q[10]), LoadParameters(q[11], q[12], q[13]),
+                     ValveParameters(q[14], q[15], q[16], q[17], q[18]))
+    return energy_step_pneumatic(pa, pb, x, v, area, ps, dt, r)
 
 
 def reference_trajectory(exp: Experiment) -> Callable[[float], tuple[float, float, float, float]]:
-    """t -> (x_d, v_d, a_d, j_d) about mid-stroke for the experiment's reference settings."""
+    """t -> (x_d, v_d, a_d, j_d) [m, m/s, m/s^2, m/s^3] of the experiment (``control`` generators).
+
+    sine: centre + A sin(2 pi f t).  square: +/-A about the centre with 7th-order
+    smoothstep edges of ``edge_time`` s, shifted so the first edge (from
+    centre - A up) starts at t = 0.  sweep: linear chirp from ``frequency_start``
+    to ``frequency_end`` over the run.
+    """
     st = exp.settings
-    centre = st.get("centre", MID_STROKE)
+    centre = float(st.get("centre", MID_STROKE))
     shape = st["reference"]
-    amp = st["amplitude"]
+    amp = float(st["amplitude"])
     if shape == "sine":
-        f = st["frequency"]
-        return lambda t: _offset(_sine(t, amp, f), centre)
+        f = float(st["frequency"])
+        return lambda t: tuple(float(q) for q in sine_reference(t, amp, f, centre))
     if shape == "square":
-        f = st["frequency"]
-        corner = st.get("filter_corner_hz", 5.0)
-        return lambda t: _offset(_square(t, amp, f, corner), centre)
+        f, edge = float(st["frequency"]), float(st["edge_time"])
+        return lambda t: tuple(float(q) for q in square_reference(t - 0.5 * edge, amp, f, centre, edge))
     if shape == "sweep":
-        f0, f1 = st["frequency_start"], st["frequency_end"]
-        dur = exp.duration
-        return lambda t: _offset(_log_chirp(t, amp, f0, f1, dur), centre)
+        f0, f1, dur = float(st["frequency_start"]), float(st["frequency_end"]), float(exp.duration)
+        return lambda t: tuple(float(q) for q in sweep_reference(t, amp, f0, f1, dur, centre))
     raise ParameterError(f"experiment {exp.name}: unknown reference {shape!r}")
-
-
-def _offset(xvaj, centre):
-    return (xvaj[0] + centre, xvaj[1], xvaj[2], xvaj[3])
 
 
 def disturbance_force(t: np.ndarray | float, windows, amplitude: float, ramp: float):
@@ -277,7 +219,8 @@ def static_equilibrium(p: PlantParameters, position: float) -> tuple[float, floa
     from scipy.optimize import brentq
 
     q = p if p.valve_leak_area > 0.0 else p._replace(valve_leak_area=1e-12, piston_leak_area=0.0)
-    lo, hi = q.atmospheric_pressure * (1 + 1e-9), q.supply_pressure * (1 - 1e-9)
+    # just outside [P_atm, P_s] every flow into the chamber has one sign: a sure bracket
+    lo, hi = q.atmospheric_pressure * (1 - 1e-6), q.supply_pressure * (1 + 1e-6)
 
     def pressures(s: float) -> tuple[float, float]:
         area = valve_effective_area(s, q)
@@ -298,7 +241,7 @@ def static_equilibrium(p: PlantParameters, position: float) -> tuple[float, floa
 
     span = 0.3 * q.valve.max_spool
     try:
-        s0 = brentq(net_force, -span, span, xtol=1e-12)
+        s0 = brentq(net_force, -span, span, xtol=1e-16, rtol=1e-15)
     except ValueError as exc:
         raise SimulationError(f"no static equilibrium of the pneumatic plant at x = {position}") from exc
     pa0, pb0 = pressures(s0)
@@ -323,10 +266,14 @@ def _square_exp(name, mode, figures, freq, amp=0.030, duration=8.0, seed=0):
     return Experiment(
         name=name, rig="festo_slt20", kind="pneumatic_servo", mode=mode, figures=figures,
         duration=duration, seed=seed,
-        description=f"{freq:g} Hz square wave, +/-{amp * 1e3:g} mm about mid-stroke (5 Hz 3rd-order "
-                    f"reference filter), SMC fed by the {mode}",
-        settings={"reference": "square", "frequency": freq, "amplitude": amp, "filter_corner_hz": 5.0})
+        description=f"{freq:g} Hz square wave, +/-{amp * 1e3:g} mm about mid-stroke ({SQUARE_EDGE_TIME:g} s "
+                    f"smoothstep edges), SMC fed by the {mode}",
+        settings={"reference": "square", "frequency": freq, "amplitude": amp, "edge_time": SQUARE_EDGE_TIME})
 
+
+#: Duration of the square-wave edges [s] (7th-order smoothstep: peak 0.66 m/s for a 60 mm step, inside
+#: the valve's ~1.5 m/s no-load limit at full opening).
+SQUARE_EDGE_TIME = 0.2
 
 #: Disturbance of Fig. 3-7: a hand push in two windows (Ch. III sec. 6).
 DISTURBANCE_WINDOWS = ((1.2, 2.8), (5.2, 6.5))
@@ -351,7 +298,7 @@ EXPERIMENTS: list[Experiment] = [
     Experiment(
         name="pneu_sweep_observer", rig="festo_slt20", kind="pneumatic_servo", mode="observer",
         figures=("3-11",), duration=30.0, seed=313,
-        description="logarithmic sine sweep 0.5 -> 10 Hz in 30 s, 10 mm about mid-stroke, SMC fed by the observer",
+        description="linear sine sweep 0.5 -> 10 Hz in 30 s, 10 mm about mid-stroke, SMC fed by the observer",
         settings={"reference": "sweep", "amplitude": 0.010, "frequency_start": 0.5, "frequency_end": 10.0}),
 ]
 
@@ -382,13 +329,13 @@ def simulate(experiment: Experiment, effects: PneumaticTruthEffects | None = Non
     params = plant_parameters(nominal, effects, experiment.seed, substep=dt / n_sub)
     st = experiment.settings
     reference = reference_trajectory(experiment)
-    centre = st.get("centre", MID_STROKE)
+    x_start = reference(0.0)[0]
     windows = [tuple(w) for w in st.get("disturbance_windows", ())]
     f_amp = float(st.get("disturbance_amplitude", 0.0))
     f_ramp = float(st.get("disturbance_ramp", 0.15))
 
     n = int(round(experiment.duration * experiment.sample_rate)) + 1
-    n_pre = int(round(PREROLL * experiment.sample_rate))
+    n_pre = int(round(float(st.get("preroll", PREROLL)) * experiment.sample_rate))
     time = np.arange(n) * dt
     force = disturbance_force(time, windows, f_amp, f_ramp) if windows else np.zeros(n)
 
@@ -400,12 +347,14 @@ def simulate(experiment: Experiment, effects: PneumaticTruthEffects | None = Non
                                lsb=PRESSURE_SENSOR_LSB, rng=np.random.default_rng([seed, 3]))
     spool_rng = np.random.default_rng([seed, 4])
 
-    pa0, pb0, s0 = static_equilibrium(params, centre)
-    plant = TruthPlant(params, initial_state(centre, pa0, pb0, params, spool=s0), dt, n_sub)
-    pos_sensor.reset(centre)
+    pa0, pb0, s0 = static_equilibrium(params, x_start)
+    plant = TruthPlant(params, initial_state(x_start, pa0, pb0, params, spool=s0), dt, n_sub)
+    pos_sensor.reset(x_start)
     pa_sensor.reset(pa0)
     pb_sensor.reset(pb0)
     ps = nominal.supply_pressure
+    smc = PneumaticSlidingModeController(nominal, SMC_GAINS)
+    flat_rig = _flat_rig(nominal)
     dither_w = 2 * math.pi * effects.dither_frequency_hz
     valve = nominal.valve
 
@@ -419,7 +368,7 @@ def simulate(experiment: Experiment, effects: PneumaticTruthEffects | None = Non
         xm, vm, am = pos_sensor.step(y[IX])
         pa_sensor.step(y[IPA])
         pb_sensor.step(y[IPB])
-        area = _smc_area(xm, vm, am, centre, 0.0, 0.0, 0.0, y[IPA], y[IPB], nominal)
+        area = smc.area(xm, vm, am, y[IPA], y[IPB], ps, x_start, 0.0, 0.0, 0.0)
         plant.step(spool_command(area, t))
 
     cols: dict[str, np.ndarray] = {c: np.empty(n) for c in _SENSOR_COLUMNS + _TRUTH_COLUMNS + _ESTIMATE_COLUMNS}
@@ -433,9 +382,9 @@ def simulate(experiment: Experiment, effects: PneumaticTruthEffects | None = Non
         pbm = pb_sensor.step(y[IPB])
         xd, vd, ad, jd = reference(t)
         if use_sensors:
-            area = _smc_area(xm, vm, am, xd, vd, ad, jd, pam, pbm, nominal)
+            area = smc.area(xm, vm, am, pam, pbm, ps, xd, vd, ad, jd)
         else:
-            area = _smc_area(xm, vm, am, xd, vd, ad, jd, pa_hat, pb_hat, nominal)
+            area = smc.area(xm, vm, am, pa_hat, pb_hat, ps, xd, vd, ad, jd)
         u = spool_command(area, t)
         ta, tb = plant.temperatures()
         cols["position"][k], cols["velocity"][k], cols["acceleration"][k] = xm, vm, am
@@ -454,7 +403,7 @@ def simulate(experiment: Experiment, effects: PneumaticTruthEffects | None = Non
         cols["truth/force_disturbance"][k] = force[k]
         cols["estimate/pressure_a"][k], cols["estimate/pressure_b"][k] = pa_hat, pb_hat
         # observer: integrate over the coming sample with the data of this one
-        pa_hat, pb_hat = _observer_step(pa_hat, pb_hat, xm, vm, area, ps, dt, nominal)
+        pa_hat, pb_hat = _observer_step(pa_hat, pb_hat, xm, vm, area, ps, dt, flat_rig)
         plant.step(u, force[k], force[k + 1] if k + 1 < n else force[k])
 
     if not use_sensors:
@@ -478,7 +427,8 @@ def _metadata(exp: Experiment, effects: PneumaticTruthEffects, params: PlantPara
         "figures": ",".join(exp.figures), "seed": exp.seed, "duration": exp.duration,
         "sample_rate": exp.sample_rate, "description": exp.description,
         "software_version": __version__, "truth_effects": effects.to_json(),
-        "preroll": PREROLL,
+        "preroll": float(exp.settings.get("preroll", PREROLL)),
+        "smc_gains": json.dumps(SMC_GAINS._asdict()),
         "observer_initial_pressure": OBSERVER_INITIAL_PRESSURE,
         "truth_scatter": json.dumps({"mass": params.load.mass, "viscous_friction": params.load.viscous_friction,
                                      "coulomb_friction": params.load.coulomb_friction,
