@@ -24,7 +24,11 @@ Then M s' = D(sigma) A_v - N with::
     N = gamma x' (P_a A_a^2/V_a + P_b A_b^2/V_b) + B x'' + M (x_d''' - 2 lam e'' - lam^2 e')
     D(sigma) = gamma R T (A_a f_a(sigma)/V_a + A_b f_b(-sigma)/V_b)
 
-and s' = 0 gives A_eq = N / D(sigma): eq. (24).  The printed denominator
+and s' = 0 gives A_eq = N / D(sigma): eq. (24).  Eq. (24)'s psi is the
+orifice law (its unchoked form P_u r^(1/gamma) sqrt(1 - r^((gamma-1)/gamma))
+sqrt(2 gamma/(R(gamma-1))) equals P_u sqrt(2 gamma/((gamma-1)R)(r^(2/gamma) -
+r^((gamma+1)/gamma))), and its choked form is the correct one, unlike eq. 3's
+printed choked branch).  The printed denominator
 "R T gamma (C_f/sqrt T)(P_ua psi_a A_a/V_a + ...)" counts the upstream
 pressure twice (its psi already contains P_u); here the flow per unit area
 is the orifice law itself.

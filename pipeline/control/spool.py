@@ -26,8 +26,8 @@ m s^2 + c_v s + k (friction ignored)::
 The feedback (disturbance and friction rejection) is the full PID; with the
 derivative on the measurement (c = 0) and b = K_i / (alpha w K_p) the
 reference-to-position zero cancels the real pole, so y/r is the clean second
-order w^2/(s^2 + 2 zeta w s + w^2) (no overshoot-prone zeros; a PID on the
-error would give complex zeros near 12 Hz and a dip in the response).  The
+order w^2/(s^2 + 2 zeta w s + w^2) (a PID on the error would put its complex
+zeros K_d s^2 + K_p s + K_i, near 20 Hz here, into y/r and bend the response).  The
 scale w is then solved by root finding so that the *sampled* loop (ZOH spool
 model, the discrete PID above, its derivative filter) has its -3 dB
 closed-loop frequency at the requested bandwidth.

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from ctl_plants import (ATM, advance_pneumatic, ch4_rig, chemofluidic_rhs, equilibrium_pressure_b, festo_rig,
+from ctl_plants import (ATM, ch4_rig, chemofluidic_rhs, equilibrium_pressure_b, festo_rig,
                         pneumatic_rhs, simulate_continuous_chemofluidic_smc, simulate_continuous_pneumatic_smc,
                         sine_fit, track_sampled)
 from CoolProp.CoolProp import PropsSI
