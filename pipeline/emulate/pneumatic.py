@@ -72,6 +72,7 @@ from pipeline.physics.params import (
     LoadParameters,
     PneumaticRig,
     ValveParameters,
+    load_rig,
 )
 from pipeline.physics.valve import area_to_spool
 from pipeline.control.smc import (PneumaticSlidingModeController, SlidingModeGains, sine_reference,
@@ -102,31 +103,9 @@ OBSERVER_INITIAL_PRESSURE = 101325.0
 # Rig
 # --------------------------------------------------------------------------------------------
 
-def _fallback_rig() -> PneumaticRig:
-    """Nominal Ch. III rig values, used only if ``physics.params.load_rig`` is unavailable."""
-    return PneumaticRig(
-        name="festo_slt20", atmospheric_pressure=101325.0, supply_pressure=721325.0,
-        gas=GasProperties(gas_constant=287.05, gamma=1.4, temperature=293.15),
-        cylinder=CylinderGeometry(area_a=3.1e-4, area_b=2.6e-4, rod_area=0.5e-4, stroke=0.15,
-                                  dead_volume_a=2e-6, dead_volume_b=2e-6),
-        load=LoadParameters(mass=3.6, viscous_friction=40.0, coulomb_friction=8.0),
-        valve=ValveParameters(discharge_coefficient=0.7, max_area=2e-6, max_spool=1e-3, overlap=0.0,
-                              bandwidth=100.0),
-    )
-
-
 def rig(name: str = "festo_slt20") -> PneumaticRig:
-    """The nominal rig (what the observer and controller know)."""
-    try:
-        from pipeline.physics.params import load_rig
-    except ImportError:
-        return _fallback_rig()
-    try:
-        loaded = load_rig(name)
-    except (ParameterError, FileNotFoundError):
-        if name != "festo_slt20":
-            raise
-        return _fallback_rig()
+    """The nominal rig (what the observer and the controller know): ``physics/rigs/<name>.toml``."""
+    loaded = load_rig(name)
     if not isinstance(loaded, PneumaticRig):
         raise ParameterError(f"rig {name!r} is not a pneumatic rig")
     return loaded

@@ -74,7 +74,8 @@ class PneumaticTruthEffects:
     """
 
     #: Chamber wall heat transfer coefficient h [W/(m^2 K)] on the bore + end faces (walls at
-    #: ambient); 30 W/(m^2 K) gives a thermal time constant of ~0.6 s at mid-stroke, 475 kPa.
+    #: ambient); 30 W/(m^2 K) gives a thermal time constant m c_v/(h A_w) of ~0.7 s at mid-stroke and
+    #: 540 kPa (measured small-cylinder values are a few tenths of a second to a few seconds).
     #: 0: adiabatic chambers (Ch. III eq. 2).
     heat_transfer_coefficient: float = 30.0
     #: Cd fall-off opening A_c as a fraction of the full valve area: Cd(A) = Cd_peak (1 - exp(-A/A_c)),
@@ -94,7 +95,8 @@ class PneumaticTruthEffects:
     #: the 0.3 m of tube counted in the rig's dead volume). 0: no delay.
     tube_length: float = 0.3
     #: Effective series orifice area of tube + fittings [m^2]: PUN-4 tube (2.6 mm bore, 5.3 mm^2),
-    #: loss coefficient K ~ f L/D + fittings ~ 5.5 -> A/sqrt(K) = 2.3 mm^2 (-15% flow at full opening).
+    #: loss coefficient K ~ f L/D + fittings ~ 5.5 -> A/sqrt(K) = 2.3 mm^2 (-19% flow at the full
+    #: 1.67 mm^2 effective valve opening, -1% at 20% opening).
     #: 0: lossless.
     tube_loss_area: float = 2.3e-6
     #: Stribeck excess (F_s - F_c)/F_c of the static over the Coulomb friction. 0: Coulomb only.
@@ -102,11 +104,12 @@ class PneumaticTruthEffects:
     #: Stribeck velocity v_s [m/s] (parameter of the effect above).
     stribeck_velocity: float = 5e-3
     #: Effective (Cd included) orifice area of the piston-seal leak between the chambers [m^2]:
-    #: 1e-9 m^2 ~ 1 Nl/min choked at 5 bar (a worn seal). 0: tight seal.
+    #: 1e-9 m^2 ~ 3.5 Nl/h choked at 5 bar (a sound seal; worn seals leak ten times more). 0: tight.
     piston_leak_area: float = 1e-9
     #: Effective orifice area of the valve clearance leak at each metering land [m^2], supply -> chamber
     #: and chamber -> exhaust, independent of the spool: 1e-8 m^2 (0.6% of the full effective area)
-    #: ~ 0.85 Nl/min per land, ~3.4 Nl/min total at null. 0: no leak.
+    #: ~ 0.85 Nl/min per land when choked; holding mid-stroke (chambers at ~540/620 kPa) the valve passes
+    #: ~1.4 Nl/min of supply air (the order of a zero-lapped spool valve; MPYE data not re-verified). 0: off.
     valve_null_leak_area: float = 1e-8
     #: Scatter of the moving mass between runs (uniform, +/- fraction). 0: nominal.
     mass_scatter: float = 0.03
