@@ -2,40 +2,49 @@
 
 One experiment = one closed-loop run of the Festo axis at 1 kHz (Ch. III sec. 5)::
 
-    reference (sine / square / sweep) -> sliding-mode controller (Ch. III eqs. 19-26)
-        fed by position, the analog velocity and acceleration channels, and
-        pressures from the SDE-16 sensors (mode "sensors") or from the
-        energy-based observer (mode "observer")
-    -> signed valve area -> spool command (area_to_spool) + 100 Hz dither
-    -> truth plant (:mod:`pipeline.emulate.pneumatic_plant`) with the effects the
-       observer and the controller do not model.
+    reference (control.sine_reference / square_reference / sweep_reference)
+    -> sliding-mode controller (control.PneumaticSlidingModeController, Ch. III eqs. 19-26,
+       gains SMC_GAINS) fed by the logged position, the analog velocity and acceleration
+       channels, and the pressures of the SDE-16 sensors (mode "sensors") or of the
+       energy-based observer (mode "observer")
+    -> commanded signed valve area -> spool command (physics.valve.area_to_spool) + 100 Hz dither
+    -> truth plant (:mod:`pipeline.emulate.pneumatic_plant`) with the effects the observer and
+       the controller do not model (:class:`PneumaticTruthEffects`).
 
-The energy-based observer (Ch. III eq. 4) runs online in both modes from
-101325 Pa in both chambers at t = 0 (Ch. III sec. 6, Fig. 3-4).  Before t = 0
-the plant is settled for ``PREROLL`` seconds holding its initial position (the
-SMC fed by the true pressures: this phase is an emulator device, not logged),
-starting from the static null-leak equilibrium of the valve
-(:func:`static_equilibrium`); so the truth starts pressurised at an
-equilibrium while the observer starts at atmospheric.
+The energy-based observer (``observe.energy_step_pneumatic``, Ch. III eq. 4) runs online in
+both modes from 101325 Pa in both chambers at t = 0 (Ch. III sec. 6, Fig. 3-4), fed with what
+the log records: position, velocity, the commanded valve area (``valve_area``) and the supply
+pressure, so an offline replay of the log reproduces ``estimate/*``.  Before t = 0 the plant is
+settled for ``PREROLL`` s holding the reference's start position, from the static null-leak
+equilibrium of the valve (:func:`static_equilibrium`); during this (unlogged) phase the SMC is
+fed with the true pressures.  The truth thus starts pressurised at an equilibrium (about
+545 kPa in A and 610 kPa in B at mid-stroke with the packaged rig: the null pressure of the
+valve's clearance leaks, ~0.75 P_s, shifted by the force balance) while the observer starts
+at atmospheric.
 
-Logged channels (``pipeline.log.CHANNELS``): position, velocity, acceleration
-(Midori LP-150F potentiometer, 20 um RMS noise, 16-bit ADC over 150 mm, two
-50 Hz analog differentiators), position_desired, pressure_a / pressure_b
-(sensors mode only), pressure_supply (constant, the regulator set point),
-valve_area (the controller's commanded signed geometric area: what the
-observer is fed), spool_command, spool_position; truth/ position, velocity,
-acceleration, pressure_a/b, temperature_a/b, valve_area (effective, Cd
-included), force_disturbance; estimate/pressure_a/b.
+Logged channels (``pipeline.log.CHANNELS``): position, velocity, acceleration (Midori LP-150F
+potentiometer, 20 um RMS noise, 16-bit ADC over 150 mm, two 50 Hz analog differentiators:
+:class:`pipeline.emulate.sensors.PositionSensor`), position_desired, pressure_a / pressure_b
+(sensors mode only), pressure_supply (constant, the regulator set point), valve_area (the
+SMC's commanded signed geometric area), spool_command (area_to_spool + dither),
+spool_position (MPYE spool, 2 um noise, 16-bit over +/-1 mm); truth/ position, velocity,
+acceleration, pressure_a/b, temperature_a/b, valve_area (effective Cd(A) A at the valve,
+signed), force_disturbance; estimate/pressure_a/b.
 
-Pressure transducers (Festo SDE-16-10V/20mA through the PCI-6031E):
-piezoresistive, 0..10 bar gauge -> 0..10 V, a few-ms response; modelled as a
-2nd-order Butterworth of 100 Hz (sensor plus conditioning), 500 Pa RMS noise
-(0.05% of the 1 MPa span) and the 16-bit card over +/-10 V (30.5 Pa LSB).
+Pressure transducers (Festo SDE-16-10V/20mA through the PCI-6031E): piezoresistive,
+0..10 bar gauge -> 0..10 V, a few-ms response; modelled as a 2nd-order Butterworth of
+100 Hz (sensor plus conditioning), 500 Pa RMS noise (0.05% of the 1 MPa span) and the 16-bit
+card over +/-10 V (30.5 Pa LSB).
+
+Experiment choices where the text gives none: 30 mm amplitude about mid-stroke for every
+sine and square (the text states 30 mm for Fig. 3-3 only); square edges as 0.2 s 7th-order
+smoothsteps; the Fig. 3-7 hand push as +30 N with 0.15 s raised-cosine ramps inside
+1.2-2.8 s and 5.2-6.5 s; the Fig. 3-11 sweep as a linear chirp 0.5 -> 10 Hz over 30 s at
+10 mm.  Durations 8 s (0.25 Hz: 10 s; sweep 30 s); the 13 runs take ~12 s CPU.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any, Callable
 
@@ -44,6 +53,8 @@ import pandas as pd
 from numba import njit
 
 from pipeline import __version__
+from pipeline.control.smc import (PneumaticSlidingModeController, SlidingModeGains, sine_reference,
+                                  square_reference, sweep_reference)
 from pipeline.emulate.experiment import Experiment
 from pipeline.emulate.pneumatic_plant import (
     IMA,
@@ -64,7 +75,7 @@ from pipeline.emulate.pneumatic_plant import (
 from pipeline.emulate.sensors import PositionSensor, PressureSensor
 from pipeline.errors import ParameterError, SimulationError
 from pipeline.log import CHANNELS, Log
-from pipeline.physics.chamber import chamber_volumes
+from pipeline.observe.energy import energy_step_pneumatic
 from pipeline.physics.load import pneumatic_force
 from pipeline.physics.params import (
     CylinderGeometry,
@@ -75,12 +86,10 @@ from pipeline.physics.params import (
     load_rig,
 )
 from pipeline.physics.valve import area_to_spool
-from pipeline.control.smc import (PneumaticSlidingModeController, SlidingModeGains, sine_reference,
-                                  square_reference, sweep_reference)
-from pipeline.observe.energy import energy_step_pneumatic
 
 __all__ = ["KINDS", "EXPERIMENTS", "PneumaticTruthEffects", "simulate", "rig", "static_equilibrium",
-           "reference_trajectory", "disturbance_force", "PREROLL"]
+           "reference_trajectory", "disturbance_force", "PREROLL", "SMC_GAINS", "SMC_GAINS_NOTE",
+           "DISTURBANCE_WINDOWS", "OBSERVER_INITIAL_PRESSURE"]
 
 KINDS: tuple[str, ...] = ("pneumatic_servo",)
 
