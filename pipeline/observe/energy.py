@@ -17,7 +17,9 @@ Chemofluidic (Ch. IV eq. 22; the text's dot on gamma is a typo):
 
 with R/c_v = gamma - 1 and, per Ch. IV eq. (17), both enthalpy flows equal
 ``mdot * h_p`` where ``h_p = x_O2 c_p,O2 T_ex + x_H2O (h_f + x h_fg)`` is the
-specific enthalpy of the products (eq. 20 phi(T), Ch. II eq. 43).  ``mdot`` is
+specific enthalpy of the products (eq. 20 phi(T), Ch. II eq. 43), from
+:func:`pipeline.physics.thermochem.product_enthalpy` (which references the O2
+term to 0 degC like the steam tables).  ``mdot`` is
 the 4-way valve flow between the *measured* reservoir pressure and the
 estimated chamber pressure (charging) or between the chamber and atmosphere
 (discharging), at the products' gas constant, gamma and valve temperature.
@@ -49,9 +51,14 @@ pressure equilibrium with the port.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import float64, njit, vectorize
 
+from ..errors import BadInputError
+from ..physics import thermochem
+from ..physics.chamber import wall_heat_loss_rate
 from ..physics.params import ChemofluidicRig, PneumaticRig
 from . import _inputs
 from ._ode import VOLUME_FLOOR, advance_chamber, orifice_constants
@@ -143,51 +150,31 @@ def energy_step_chemofluidic(pa, pb, x, v, area, pr, dt, rig, specific_enthalpy,
                                      (gas.gamma - 1.0) * heat_loss_rate)
 
 
-def _thermochem():
-    """pipeline.physics.thermochem if it is there (another stage owns it), else None."""
-    try:
-        from ..physics import thermochem
-    except ImportError:
-        return None
-    needed = ("product_enthalpy", "product_mass_fractions", "saturated_water_enthalpies")
-    return thermochem if all(hasattr(thermochem, n) for n in needed) else None
-
-
 def chemofluidic_observer_constants(rig: ChemofluidicRig) -> tuple[float, float]:
     """(specific enthalpy of the products [J/kg], chamber heat loss [W]) for Ch. IV eq. (22).
 
-    h_p = x_O2 c_p,O2 T_ex + x_H2O (h_f + x h_fg)  (Ch. IV eqs. 17, 20; Ch. II eq. 43),
-    with the product mass fractions of the rig's peroxide concentration and the
-    saturated-water enthalpies at T_ex, all from :mod:`pipeline.physics.thermochem`.
+    h_p = x_O2 c_p,O2 (T_ex - 273.15 K) + x_H2O (h_f + x h_fg)  (Ch. IV eqs. 17, 20;
+    Ch. II eq. 43) by :func:`pipeline.physics.thermochem.product_enthalpy`, with
+    the product mass fractions of the rig's peroxide concentration and the
+    saturated-water enthalpies at T_ex (the rig's stored values, or CoolProp
+    through :func:`~pipeline.physics.thermochem.saturated_water_enthalpies` when a
+    hand-built rig leaves them NaN).
     Q = (k_ch A / l) (T_high - T_atm)  (Ch. II eq. 44, T_high constant).
     """
     _inputs.check_rig(rig, ChemofluidicRig, "the chemofluidic energy observer")
-    tc = _thermochem()
     products = rig.products
-    w = rig.propellant.mass_fraction_h2o2
     t_ex = products.exhaust_temperature
-    if tc is not None:
-        x_h2o, x_o2 = tc.product_mass_fractions(w)
-        h_f, h_fg = tc.saturated_water_enthalpies(t_ex)
-        h = tc.product_enthalpy(x_o2, products.oxygen_specific_heat, t_ex, x_h2o, h_f, h_fg,
-                                products.dryness_fraction)
-    else:  # physics/thermochem.py not there (yet): the same equations inline
-        h = _product_enthalpy_inline(w, products.oxygen_specific_heat, t_ex, products.dryness_fraction)
-    from ..physics.chamber import wall_heat_loss_rate
-
+    x_h2o, x_o2 = thermochem.product_mass_fractions(rig.propellant.mass_fraction_h2o2)
+    h_f, h_fg = products.saturated_liquid_enthalpy, products.vaporisation_enthalpy
+    if not (math.isfinite(h_f) and math.isfinite(h_fg)):
+        h_f, h_fg = thermochem.saturated_water_enthalpies(t_ex)
+    h = float(thermochem.product_enthalpy(x_o2, products.oxygen_specific_heat, t_ex, x_h2o, h_f, h_fg,
+                                          products.dryness_fraction))
     q = float(wall_heat_loss_rate(products.chamber_heat_loss, products.wall_temperature_difference))
-    return float(h), q
-
-
-def _product_enthalpy_inline(mass_fraction_h2o2, cp_o2, t_ex, dryness):
-    """Eq. 17/20 inline: H2O2 -> H2O + 1/2 O2 by mass, saturated water from CoolProp."""
-    from CoolProp.CoolProp import PropsSI
-
-    x_o2 = mass_fraction_h2o2 * 0.5 * 31.998 / 34.0147
-    x_h2o = 1.0 - x_o2
-    h_f = PropsSI("H", "T", t_ex, "Q", 0.0, "Water")
-    h_fg = PropsSI("H", "T", t_ex, "Q", 1.0, "Water") - h_f
-    return x_o2 * cp_o2 * t_ex + x_h2o * (h_f + dryness * h_fg)
+    if not (math.isfinite(h) and h > 0.0 and math.isfinite(q) and q >= 0.0):
+        raise BadInputError(f"rig {rig.name!r}: product enthalpy {h!r} J/kg and heat loss {q!r} W "
+                            "must be finite, > 0 and >= 0")
+    return h, q
 
 
 @njit(cache=True)

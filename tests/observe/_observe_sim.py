@@ -16,16 +16,25 @@ from pipeline.physics.chamber import chamber_volumes, energy_pressure_rate, pneu
 from pipeline.physics.load import piston_acceleration, pneumatic_force
 from pipeline.physics.orifice import valve_chamber_mass_flow
 from pipeline.physics.params import (ChemofluidicRig, CylinderGeometry, GasProperties, LoadParameters,
-                                     PneumaticRig, ProductGasParameters, PropellantParameters,
-                                     ValveParameters)
+                                     PneumaticRig, ProductGasParameters, ValveParameters, load_rig)
 
 P_ATM = 101325.0
 
 
 def festo_rig() -> PneumaticRig:
-    """Festo SLT-20-150 axis with the values of the brief (used until/unless a rig file loads)."""
+    """The Ch. III Festo SLT-20-150 axis from its rig file."""
+    return load_rig("festo_slt20")
+
+
+def chemofluidic_rig() -> ChemofluidicRig:
+    """The Ch. IV centralized axis from its rig file."""
+    return load_rig("ch4_centralized")
+
+
+def brief_festo_rig() -> PneumaticRig:
+    """A hand-built Festo-like axis (the values the observers were first written against)."""
     return PneumaticRig(
-        name="festo_test",
+        name="festo_hand_built",
         atmospheric_pressure=P_ATM,
         supply_pressure=721325.0,
         gas=GasProperties(gas_constant=287.05, gamma=1.4, temperature=293.15),
@@ -37,28 +46,14 @@ def festo_rig() -> PneumaticRig:
     )
 
 
-def chemofluidic_rig() -> ChemofluidicRig:
-    """Ch. IV centralized axis with Table 2-1 values where the text gives them, plausible ones elsewhere."""
-    return ChemofluidicRig(
-        name="ch4_test",
-        atmospheric_pressure=P_ATM,
-        volume=75e-6,
-        propellant=PropellantParameters(
-            mass_fraction_h2o2=0.70, density=1035.0, specific_heat=725.1 * 4.1868, inlet_temperature=293.15,
-            tank_pressure=2.17e6, inlet_discharge_coefficient=0.78, inlet_area=7.3e-9, catalyst_area=7e-9,
-            catalyst_discharge_coefficient=0.78, pre_exponential_factor=1e18, activation_energy=106.9e3,
-            catalyst_temperature=450.0, catalyst_heat_loss=0.08, transport_delay=0.015),
-        products=ProductGasParameters(
-            gas=GasProperties(gas_constant=394.96, gamma=1.327, temperature=440.0),
-            oxygen_specific_heat=920.0, exhaust_temperature=400.0, dryness_fraction=0.35,
-            exhaust_discharge_coefficient=0.4, chamber_heat_loss=0.1, wall_temperature_difference=50.0),
-        cylinder=CylinderGeometry(area_a=5.7e-4, area_b=5.2e-4, rod_area=0.5e-4, stroke=0.1016,
-                                  dead_volume_a=3e-6, dead_volume_b=3e-6),
-        load=LoadParameters(mass=2.0, viscous_friction=30.0, coulomb_friction=5.0),
-        valve=ValveParameters(discharge_coefficient=0.4, max_area=3e-6, max_spool=1e-3, overlap=0.0,
-                              bandwidth=25.0),
-        exhaust_max_area=3e-6,
-    )
+def hand_built_chemofluidic_rig() -> ChemofluidicRig:
+    """ch4_centralized rebuilt by hand without the stored steam-table enthalpies (NaN defaults)."""
+    r = load_rig("ch4_centralized")
+    p = r.products
+    products = ProductGasParameters(p.gas, p.oxygen_specific_heat, p.exhaust_temperature, p.dryness_fraction,
+                                    p.exhaust_discharge_coefficient, p.chamber_heat_loss,
+                                    p.wall_temperature_difference)
+    return r._replace(name="ch4_hand_built", products=products)
 
 
 def sine_inputs(t, cylinder, max_area, motion_hz, amplitude, valve_hz, phase=0.3, square=False):

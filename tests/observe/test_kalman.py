@@ -1,0 +1,29 @@
+"""UKF baseline (filterpy) over (x, v, P_a, P_b) on a nominal closed-loop run."""
+
+import numpy as np
+
+from _observe_sim import P_ATM, closed_loop_truth, festo_rig
+from pipeline.observe import UKFResult, ukf_pneumatic
+
+
+def test_ukf_converges_on_a_short_nominal_run():
+    """2 s at 1 kHz, 2 Hz 30 mm PD tracking of the nominal adiabatic plant, position measured
+    with 10 um noise; the filter starts at 101 kPa in both chambers (truth 475 / 300 kPa)."""
+    rig = festo_rig()
+    rig = rig._replace(load=rig.load._replace(coulomb_friction=0.0))  # see test_force_error._frictionless
+    t = np.arange(2001) / 1000.0
+    target = 0.075 + 0.03 * np.sin(2 * np.pi * 2.0 * t)
+    states, area, _ = closed_loop_truth(rig, t, target, [0.075, 0.0, 475e3, 300e3], chamber_gamma=1.4)
+    measured = states[:, 0] + np.random.default_rng(0).normal(0.0, 1e-5, t.size)
+    result = ukf_pneumatic(t, measured, area, rig.supply_pressure, rig, position_noise=1e-5)
+    assert isinstance(result, UKFResult)
+    pa, pb, history = result
+    assert history.shape == (t.size, 4) and pa[0] == P_ATM
+    late = t >= 0.5
+    assert np.abs(pa - states[:, 2])[late].max() < 5e3
+    assert np.abs(pb - states[:, 3])[late].max() < 5e3
+    assert np.abs(history[late, 1] - states[late, 1]).max() < 0.02  # velocity, never measured
+    # With velocity measured too it converges at least as well.
+    pa_v, pb_v, _ = ukf_pneumatic(t, measured, area, rig.supply_pressure, rig, position_noise=1e-5,
+                                  velocity=states[:, 1])
+    assert np.abs(pa_v - states[:, 2])[late].max() < 5e3
