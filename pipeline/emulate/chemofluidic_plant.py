@@ -39,12 +39,15 @@ here):
   a factor below its nominal value at the start of a run and drifts down
   linearly during the run.
 - **dynamic wall heat exchange** instead of eq. (44)'s constant T_high:
-  Q = G_gw (T_gas - T_wall), the wall a heat capacity with its own loss to
-  the ambient.  G_gw is chosen so that a gas at the model's inflow stagnation
-  temperature (h_in / c_p = 1198 K) facing a wall at ambient loses exactly the
-  model's eq. (44) heat rate: the truth agrees with the identified loss at that
-  point and differs in its dynamics (the loss fades as the gas cools, hence
-  the slowly decaying pressure after the inlet closes, Fig. 2-6).
+  Q = (k_ch A / l)(T_phys - T_wall), the rig's eq. (44) conductance acting on
+  the gas's physical temperature, the wall a heat capacity with its own loss
+  to the ambient.  T_phys = T_amb + sigma (T - T_amb) maps the model's
+  bookkeeping temperature T (below) to a physical one, sigma = 0.271 putting
+  the pack's outflow (1198 K in the bookkeeping) at the adiabatic
+  decomposition temperature (538 K) (:func:`physical_temperature_scale`).
+  The loss fades as the gas cools: hence the slowly decaying pressure after
+  the inlet closes (Fig. 2-6), and a chamber at rest is not pulled below the
+  wall temperature.
 - **leakage** through fittings: a small orifice from each volume to the atmosphere.
 - **inlet valve opening / closing time** and exhaust valve dynamics (first-order lags).
 - **pressure-dependent inlet discharge coefficient** (Reynolds-number effect):
@@ -106,14 +109,22 @@ from pipeline.physics.chamber import chamber_volume_rates, chamber_volumes, ener
 from pipeline.physics.liquid import series_flow_coefficient
 from pipeline.physics.load import piston_acceleration, pneumatic_force
 from pipeline.physics.orifice import orifice_mass_flow, valve_chamber_mass_flow
-from pipeline.physics.params import ChemofluidicRig
+from pipeline.physics.params import (
+    ChemofluidicRig,
+    CylinderGeometry,
+    GasProperties,
+    LoadParameters,
+    ProductGasParameters,
+    PropellantParameters,
+    ValveParameters,
+)
 from pipeline.physics.thermochem import (
     ENTHALPY_REFERENCE_TEMPERATURE,
     heat_of_decomposition,
     product_enthalpy,
     product_mass_fractions,
 )
-from pipeline.physics.valve import spool_step, spool_to_area
+from pipeline.physics.valve import SpoolParameters, spool_step, spool_to_area
 
 #: Heat-loss ramp of the nominal eq. (44) above atmospheric pressure [Pa] (as the energy observer).
 HEAT_LOSS_RAMP = 1000.0
@@ -141,7 +152,8 @@ class PlantConstants(NamedTuple):
     bed_heat_capacity: float  # C_b [J/K]; 0 = eq. (23) at the rig's catalyst temperature
     bed_conductance: float  # G_b [W/K]
     wall_heat_capacity: float  # vessel / chamber wall [J/K]; 0 = eq. (44)
-    wall_gas_conductance: float  # G_gw [W/K]
+    wall_gas_conductance: float  # k_ch A / l of eq. (44) acting on the physical temperature difference [W/K]
+    temperature_scale: float  # sigma of physical_temperature_scale
     wall_outer_conductance: float  # wall -> ambient [W/K]
     reservoir_wall_heat_capacity: float  # Ch. IV reservoir wall [J/K]; 0 = eq. (44)
     reservoir_wall_outer_conductance: float  # [W/K]
@@ -185,14 +197,25 @@ def model_heat_loss(rig: ChemofluidicRig) -> float:
     return float(rig.products.chamber_heat_loss * rig.products.wall_temperature_difference)
 
 
-def wall_gas_conductance(rig: ChemofluidicRig) -> float:
-    """G_gw [W/K] of the dynamic wall: the eq. (44) loss of a gas at h_in / c_p against a wall at ambient."""
+def physical_temperature_scale(rig: ChemofluidicRig) -> float:
+    """sigma: (T_phys - T_amb) = sigma (T - T_amb) between the model's bookkeeping and a physical gas temperature.
+
+    The model's energy balance puts the pack's outflow at h_in / c_p = 1198 K
+    (P V/(gamma-1) = m c_v T counts from 0 K and the model adds its 0 degC-
+    referenced enthalpy flows to it); physically the products leave a hot pack
+    at the adiabatic decomposition temperature of the propellant
+    (:func:`pipeline.physics.thermochem.adiabatic_decomposition_temperature`,
+    538 K for 70%).  The dynamic wall loss acts on the physical temperature
+    difference, so sigma = (T_ad - T_amb) / (h_in / c_p - T_amb) = 0.271.
+    """
+    from pipeline.physics.thermochem import adiabatic_decomposition_temperature
+
     gas = rig.products.gas
     cp = gas.gamma * gas.gas_constant / (gas.gamma - 1.0)
-    # the gas energy P V/(gamma-1) = m c_v T counts from 0 K and the model adds the 0 degC-referenced
-    # enthalpy flows to it, so the inflow's temperature in this bookkeeping is h_in / c_p (1198 K)
-    t_stag = inflow_specific_enthalpy(rig) / cp
-    return model_heat_loss(rig) / (t_stag - rig.propellant.inlet_temperature)
+    t_amb = rig.propellant.inlet_temperature
+    t_book = inflow_specific_enthalpy(rig) / cp
+    t_ad = adiabatic_decomposition_temperature(rig.propellant.mass_fraction_h2o2, t_amb)
+    return (t_ad - t_amb) / (t_book - t_amb)
 
 
 def rng_for(*keys: int | str) -> np.random.Generator:
@@ -238,7 +261,8 @@ def plant_constants(rig: ChemofluidicRig, *, inlet_time_constant: float = 0.0, e
                     stribeck_velocity: float = 5e-3) -> PlantConstants:
     """:class:`PlantConstants` for a (truth) rig and the effect sizes (defaults: every effect off).
 
-    The gas-wall conductance is :func:`wall_gas_conductance` of the rig; the
+    The gas-wall conductance is the rig's k_ch A / l (eq. 44) on the physical
+    temperature scale of :func:`physical_temperature_scale`; the
     truth discharge coefficients are the rig's (already scattered by
     :func:`scatter_rig` if wanted).
     """
@@ -253,7 +277,8 @@ def plant_constants(rig: ChemofluidicRig, *, inlet_time_constant: float = 0.0, e
         model_heat_loss=model_heat_loss(rig),
         inlet_time_constant=inlet_time_constant, exhaust_time_constant=exhaust_time_constant,
         bed_heat_capacity=bed_heat_capacity, bed_conductance=bed_conductance,
-        wall_heat_capacity=wall_heat_capacity, wall_gas_conductance=wall_gas_conductance(rig),
+        wall_heat_capacity=wall_heat_capacity, wall_gas_conductance=rig.products.chamber_heat_loss,
+        temperature_scale=physical_temperature_scale(rig),
         wall_outer_conductance=wall_outer_conductance,
         reservoir_wall_heat_capacity=reservoir_wall_heat_capacity,
         reservoir_wall_outer_conductance=reservoir_wall_outer_conductance,
@@ -305,6 +330,22 @@ def truth_inlet_mass_flow(prop, area_factor, cd_exponent, cd_reference, p_tank, 
     return series_flow_coefficient(c1a0, c2acat) * math.sqrt(dp)
 
 
+def valve_side_flow(bed_flow: np.ndarray, command: np.ndarray, delay_samples: int, open_flow_end: float) -> np.ndarray:
+    """Liquid flow through the inlet valve from the flow reaching the bed ``delay_samples`` later.
+
+    The transport delay only shifts the liquid column: what passes the valve at
+    t_k reaches the bed at t_k + T_u.  The last ``delay_samples`` samples (not
+    yet arrived when the run ends) are the command times the open-valve flow at
+    the end of the run (the valve lag is ignored there).
+    """
+    if delay_samples <= 0:
+        return bed_flow.copy()
+    out = np.empty_like(bed_flow)
+    out[:-delay_samples] = bed_flow[delay_samples:]
+    out[-delay_samples:] = command[-delay_samples:] * open_flow_end
+    return out
+
+
 @njit(cache=True)
 def water_valve_mass_flow(cd, area, density, cd_exponent, cd_reference, p_up, p_down):
     """Liquid flow of the inlet valve alone [kg/s], Ch. II eq. (4), with the pressure-dependent C_d."""
@@ -346,7 +387,8 @@ def _ramp(p, p_atm):
 def wall_terms(p, t_gas, t_wall, c, wall_capacity, outer_conductance):
     """(heat loss of the gas Q [W], dT_wall/dt [K/s]): dynamic wall, or eq. (44) when ``wall_capacity`` is 0."""
     if wall_capacity > 0.0:
-        q = c.wall_gas_conductance * (t_gas - t_wall)
+        t_phys = c.ambient_temperature + c.temperature_scale * (t_gas - c.ambient_temperature)
+        q = c.wall_gas_conductance * (t_phys - t_wall)
         return q, (q - outer_conductance * (t_wall - c.ambient_temperature)) / wall_capacity
     return c.model_heat_loss * _ramp(p, c.atmospheric_pressure), 0.0
 
@@ -716,3 +758,77 @@ def servo_temperatures(y, reservoir_volume, cylinder, c):
     va, vb = chamber_volumes(y[JX], cylinder)
     r = c.gas_constant
     return (y[JPR] * reservoir_volume / (y[JMR] * r), y[JPA] * va / (y[JMA] * r), y[JPB] * vb / (y[JMB] * r))
+
+
+# ------------------------------------------------------------------------------------- packed parameters
+# numba's dispatcher types every NamedTuple argument field by field on each call (~100 us for a rig);
+# the closed loop calls the plant once per sample, so the parameters travel as one float array and
+# the NamedTuples are rebuilt inside njit code (cheap).
+
+# the unpackers below spell the field counts out; fail at import if a NamedTuple grows
+assert (len(PropellantParameters._fields), len(GasProperties._fields), len(ProductGasParameters._fields),
+        len(CylinderGeometry._fields), len(LoadParameters._fields), len(ValveParameters._fields),
+        len(SpoolParameters._fields), len(PlantConstants._fields)) == (14, 3, 9, 6, 3, 5, 6, 33)
+
+
+def pack_rig(rig: ChemofluidicRig) -> np.ndarray:
+    """A chemofluidic rig as a flat float array (order: see :func:`unpack_rig`)."""
+    p = rig.products
+    values = [rig.atmospheric_pressure, rig.volume, rig.exhaust_max_area, *rig.propellant, *p.gas, *p[1:],
+              *rig.cylinder, *rig.load, *rig.valve]
+    return np.array(values, dtype=np.float64)
+
+
+@njit(cache=True)
+def unpack_rig(a):
+    """The :class:`ChemofluidicRig` of :func:`pack_rig` (name ``"packed"``), inside njit code."""
+    i = 3
+    prop = PropellantParameters(a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4], a[i + 5], a[i + 6], a[i + 7],
+                                a[i + 8], a[i + 9], a[i + 10], a[i + 11], a[i + 12], a[i + 13])
+    i += 14
+    gas = GasProperties(a[i], a[i + 1], a[i + 2])
+    i += 3
+    products = ProductGasParameters(gas, a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4], a[i + 5], a[i + 6],
+                                    a[i + 7])
+    i += 8
+    cyl = CylinderGeometry(a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4], a[i + 5])
+    i += 6
+    load = LoadParameters(a[i], a[i + 1], a[i + 2])
+    i += 3
+    valve = ValveParameters(a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4])
+    return ChemofluidicRig("packed", a[0], a[1], prop, products, cyl, load, valve, a[2])
+
+
+def pack_spool_and_constants(spool: SpoolParameters, c: PlantConstants) -> np.ndarray:
+    """Spool actuator and plant constants as one float array."""
+    return np.array([*spool, *c], dtype=np.float64)
+
+
+@njit(cache=True)
+def unpack_spool_and_constants(a):
+    spool = SpoolParameters(a[0], a[1], a[2], a[3], a[4], a[5])
+    i = 6
+    c = PlantConstants(a[i], a[i + 1], a[i + 2], a[i + 3], a[i + 4], a[i + 5], a[i + 6], a[i + 7], a[i + 8],
+                       a[i + 9], a[i + 10], a[i + 11], a[i + 12], a[i + 13], a[i + 14], a[i + 15], a[i + 16],
+                       a[i + 17], a[i + 18], a[i + 19], a[i + 20], a[i + 21], a[i + 22], a[i + 23], a[i + 24],
+                       a[i + 25], a[i + 26], a[i + 27], a[i + 28], a[i + 29], a[i + 30], a[i + 31], a[i + 32])
+    return spool, c
+
+
+@njit(cache=True)
+def servo_advance_packed(y, aux, inlet_command, spool_input, ideal_spool, tank_set, dt, n_sub, n_spool,
+                         truth_packed, extra_packed):
+    """:func:`servo_advance` with the truth rig from :func:`pack_rig` and spool / constants packed."""
+    rig = unpack_rig(truth_packed)
+    spool, c = unpack_spool_and_constants(extra_packed)
+    return servo_advance(y, aux, inlet_command, spool_input, ideal_spool, tank_set, dt, n_sub, n_spool,
+                         rig.volume, rig.propellant, rig.cylinder, rig.load, rig.valve, spool, c)
+
+
+@njit(cache=True)
+def servo_outputs_packed(y, truth_packed, extra_packed):
+    """(true load acceleration [m/s^2], T_reservoir, T_a, T_b [K]) at the state ``y``."""
+    rig = unpack_rig(truth_packed)
+    _, c = unpack_spool_and_constants(extra_packed)
+    tr, ta, tb = servo_temperatures(y, rig.volume, rig.cylinder, c)
+    return servo_acceleration(y, rig.cylinder, rig.load, c), tr, ta, tb

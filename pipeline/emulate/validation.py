@@ -385,7 +385,10 @@ def _gas_run(exp: Experiment, setup: TruthSetup) -> tuple[dict[str, np.ndarray],
         cols["truth/temperature_a"] = t_gas
         cols["truth/position"] = x
         cols["truth/velocity"] = v
-    cols["truth/mass_flow_inlet"] = mdot
+    factor_end = c.catalyst_area_factor + c.catalyst_area_drift * time[-1]
+    open_end = plant.truth_inlet_mass_flow(rig.propellant, factor_end, c.inlet_cd_exponent,
+                                           c.inlet_cd_reference_pressure, float(p_tank[-1]), float(p_true[-1]))
+    cols["truth/mass_flow_inlet"] = plant.valve_side_flow(mdot, command, setup.delay_samples, open_end)
     extra = {"mass_in_total": float(out[-1, 8]), "mass_decomposed_total": float(out[-1, 9]),
              "catalyst_mass_end": float(out[-1, 4]), "initial_pressure": float(p0),
              "chamber_volume_start": float(volume[0])}
