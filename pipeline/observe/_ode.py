@@ -21,17 +21,27 @@ Orifice law
     about 1e-13 of ``p_port``, i.e. sub-micropascal); the value is not altered.
 
 Integrator (pure sample-and-hold inputs make each chamber ODE autonomous)
-    Exponential Rosenbrock-Euler: ``P+ = P + h phi1(h J) f(P)`` with
+    Exponential Rosenbrock-Euler (ERE): ``P+ = P + h phi1(h J) f(P)`` with
     ``phi1(z) = (e^z - 1)/z`` and ``J = df/dP``.  It is exact for the linear
     part (the ``-gamma (dV/dt/V) P`` term and, in the force-error observer, the
     gain coupling), second order overall, and stable for any ``h J <= 0``.  Its
     local error for a scalar autonomous ODE is ``h^3 f'' f^2 / 6``, which sets
     the sub-step: one step per sample wherever that is below :data:`LOCAL_TOL`,
-    otherwise as many equal-effort sub-steps as needed (at most
-    :data:`MAX_SUBSTEPS`).  Two shortcuts finish a sample in one step: the whole
-    increment ``|f| h`` is below the tolerance, or the Newton distance to the
-    equilibrium ``|f/J|`` is (the ERE step then lands between the current value
-    and the linearised equilibrium and cannot run away).
+    otherwise shorter adaptive sub-steps (at least dt / :data:`MAX_SUBSTEPS`).
+    Two places where a tangent at the start point misleads get a
+    predictor-corrector instead (:func:`_secant_step`, error from the
+    predictor/corrector difference): a step that travels more than a quarter
+    of the way to the port pressure (the sqrt-like flow law: the tangent is
+    unbounded at the port and would freeze the estimate there), and a step
+    that crosses the choking pressure (the law is linear in P on the choked
+    side).  If the whole increment left in a sample is below the tolerance, one
+    step finishes it.  On typical 1 kHz logs this costs about 1.1 right-hand
+    side evaluations plus 0.1 to 0.2 corrector steps per chamber and sample.
+
+    numba caches compiled functions per file and does not notice when a
+    function in another module that it calls changes: after editing this file,
+    delete ``pipeline/observe/__pycache__`` (or set ``NUMBA_CACHE_DIR``) before
+    timing or testing.
 """
 
 from __future__ import annotations
@@ -85,13 +95,15 @@ def _psi_derivatives(r, oc):
     s = q * (q - r)
     s_d = s if s > S_FLOOR else S_FLOOR
     root = math.sqrt(s_d)
-    a = 2.0 * q * g / r - (1.0 + g)
+    inv_root = 1.0 / root
+    qg_r = q * g / r
+    a = 2.0 * qg_r - (1.0 + g)
     s1 = q * a
-    s2 = (q * g / r) * a + 2.0 * q * q * g * (g - 1.0) / (r * r)
+    s2 = qg_r * a + 2.0 * (g - 1.0) * qg_r * qg_r / g
     k = oc.unchoked_factor
-    psi = k * math.sqrt(s) if s > 0.0 else 0.0
-    d1 = k * s1 / (2.0 * root)
-    d2 = k * (s2 / (2.0 * root) - s1 * s1 / (4.0 * s_d * root))
+    psi = k * root if s > S_FLOOR else (k * math.sqrt(s) if s > 0.0 else 0.0)
+    d1 = 0.5 * k * s1 * inv_root
+    d2 = k * inv_root * (0.5 * s2 - 0.25 * s1 * s1 / s_d)
     return psi, d1, d2
 
 

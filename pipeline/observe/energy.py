@@ -41,7 +41,12 @@ sample, which the integrator exploits; taking it at the interval midpoint,
 extrapolated with the measured velocity, keeps the volume second-order
 accurate, so the product P V that the Lyapunov function of eq. (5) measures is
 carried from sample to sample to O((v dt/V)^3).  The tests' reference solution
-integrates the same held-input ODE with scipy.
+integrates the same held-input ODE with scipy.  Against a plant whose motion is
+continuous, holding v over the sample amounts to integrating the position by a
+left Riemann sum of the velocity, which leaves an O(dt) bias of about
+P A |delta v| dt / (2 V) in the estimate: about 2 kPa on a 2 Hz, 30 mm Festo run
+at 1 kHz, 0.5 kPa at 4 kHz (measured; a causal one-sample kernel cannot use
+x_k+1 to avoid it).
 
 Integration: exponential Rosenbrock-Euler with adaptive sub-steps per sample
 (:mod:`pipeline.observe._ode`): exact on the linear dV/dt term, second order,
