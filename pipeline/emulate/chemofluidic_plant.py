@@ -89,7 +89,8 @@ negative heat.
 
 Integration: per substep (10 to 20 per 1 ms sample) the valve openings and
 the catalyst pack are advanced exactly (exponential updates with their inputs
-held), then the gas volumes, wall and bed temperatures and the load by
+held; the liquid flow taken at the downstream pressure extrapolated to the
+substep's middle, so the coupling is second order), then the gas volumes, wall and bed temperatures and the load by
 classical RK4 with the catalyst's mean outputs over the substep held; the
 spool by :func:`pipeline.physics.valve.spool_step` on a finer grid with the
 coil force held over the sample.  Tests compare against scipy ``solve_ivp``.
@@ -214,7 +215,7 @@ def physical_temperature_scale(rig: ChemofluidicRig) -> float:
     cp = gas.gamma * gas.gas_constant / (gas.gamma - 1.0)
     t_amb = rig.propellant.inlet_temperature
     t_book = inflow_specific_enthalpy(rig) / cp
-    t_ad = adiabatic_decomposition_temperature(rig.propellant.mass_fraction_h2o2, t_amb)
+    t_ad = adiabatic_decomposition_temperature(rig.propellant.mass_fraction_h2o2)  # liquid at 25 degC
     return (t_ad - t_amb) / (t_book - t_amb)
 
 
@@ -464,6 +465,7 @@ def run_single_volume(inlet_command, exhaust_command, volume, volume_rate, tank_
     m_cat, u_in, u_ex = 0.0, 0.0, 0.0
     vol_out, m_in_total, m_dec_total = 0.0, 0.0, 0.0
     mdot_in = 0.0
+    p_rate = 0.0
     k_cat = prop.catalyst_heat_loss
     p_tank = tank_set[0]
     for k in range(n):
@@ -481,8 +483,10 @@ def run_single_volume(inlet_command, exhaust_command, volume, volume_rate, tank_
             u_ex, u_ex_mean = lag_step(u_ex, exhaust_command[k], c.exhaust_time_constant, h)
             p_tank = tank_pressure(tank_set[k], c.tank_ullage_volume, vol_out)
             factor = c.catalyst_area_factor + c.catalyst_area_drift * t
+            # downstream pressure at the substep's middle (extrapolated with the last rate): 2nd order
             mdot_in = u_in_mean * truth_inlet_mass_flow(prop, factor, c.inlet_cd_exponent,
-                                                        c.inlet_cd_reference_pressure, p_tank, p)
+                                                        c.inlet_cd_reference_pressure, p_tank,
+                                                        p + 0.5 * h * p_rate)
             m_cat, mdot_d, q_d, h_cat = catalyst_substep(m_cat, mdot_in, prop,
                                                          kinetic_temperature(t_bed, prop, c), h)
             ex_area = u_ex_mean * c.exhaust_discharge_coefficient * c.exhaust_max_area
@@ -499,6 +503,7 @@ def run_single_volume(inlet_command, exhaust_command, volume, volume_rate, tank_
             a4, b4, c4, d4 = single_volume_rhs(p + h * a3, m + h * b3, t_wall + h * c3, t_bed + h * d3,
                                                v0 + h * vr, vr, h_cat, mdot_d, q_d, ex_area, k_cat, c)
             p += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            p_rate = a4
             m += h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
             t_wall += h / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
             t_bed += h / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
@@ -545,8 +550,8 @@ SERVO_STATES = ("pressure_reservoir", "mass_reservoir", "wall_reservoir", "press
 (JPR, JMR, JWR, JPA, JMA, JWA, JPB, JMB, JWB, JX, JV, JTB) = range(12)
 #: Auxiliary (exactly-stepped) state layout.
 SERVO_AUX = ("catalyst_mass", "inlet_opening", "spool", "spool_rate", "tank_volume_out", "mass_in_total",
-             "mass_decomposed_total", "time", "inlet_flow")
-(KMC, KUI, KS, KSV, KVO, KMI, KMD, KT, KFL) = range(9)
+             "mass_decomposed_total", "time", "inlet_flow", "reservoir_pressure_rate")
+(KMC, KUI, KS, KSV, KVO, KMI, KMD, KT, KFL, KPR) = range(10)
 
 
 @njit(cache=True)
@@ -690,8 +695,10 @@ def servo_advance(y, aux, inlet_command, spool_input, ideal_spool, tank_set, dt,
         aux[KUI] = u
         p_tank = tank_pressure(tank_set, c.tank_ullage_volume, aux[KVO])
         factor = c.catalyst_area_factor + c.catalyst_area_drift * t
+        # reservoir pressure at the substep's middle (extrapolated with the last rate): 2nd order
         mdot_in = u_mean * truth_inlet_mass_flow(prop, factor, c.inlet_cd_exponent,
-                                                 c.inlet_cd_reference_pressure, p_tank, y[JPR])
+                                                 c.inlet_cd_reference_pressure, p_tank,
+                                                 y[JPR] + 0.5 * h * aux[KPR])
         m_new, mdot_d, q_d, h_cat = catalyst_substep(aux[KMC], mdot_in, prop,
                                                      kinetic_temperature(y[JTB], prop, c), h)
         aux[KMC] = m_new
@@ -727,6 +734,7 @@ def servo_advance(y, aux, inlet_command, spool_input, ideal_spool, tank_set, dt,
         v_old = y[JV]
         for i in range(n_state):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        aux[KPR] = k4[JPR]
         # stick capture at a velocity reversal (Karnopp with a fixed step) and inelastic end stops
         if v_old != 0.0 and v_old * y[JV] <= 0.0:
             force = pneumatic_force(y[JPA], y[JPB], c.atmospheric_pressure, cylinder)
