@@ -160,7 +160,10 @@ def test_convergence_from_atmospheric_and_lyapunov_never_increases():
              + vb[1:] ** 2 * (np.abs(eb[1:]) * e_num + e_num ** 2))
     excess = lyap[1:] - (growth * lyap[:-1] + slack)
     assert excess.max() <= 0.0, int(np.argmax(excess))
-    # And it really decreases when the valve is open: not a test that cannot fail.
+    # Until the error reaches the kernel's noise floor it never grows at all, and it
+    # really decreases when the valve is open (not a test that cannot fail).
+    big = lyap[:-1] > 1e-6 * lyap[0]
+    assert np.all(lyap[1:][big] <= lyap[:-1][big])
     assert np.count_nonzero(lyap[1:] < 0.99 * lyap[:-1]) > 100
 
 

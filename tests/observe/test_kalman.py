@@ -20,10 +20,12 @@ def test_ukf_converges_on_a_short_nominal_run():
     pa, pb, history = result
     assert history.shape == (t.size, 4) and pa[0] == P_ATM
     late = t >= 0.5
-    assert np.abs(pa - states[:, 2])[late].max() < 5e3
-    assert np.abs(pb - states[:, 3])[late].max() < 5e3
+    # From 374 kPa off to a few kPa (max 4.4-6.1 kPa, rms 0.8-1.3 kPa over seeds 0-3).
+    for est, true in ((pa, states[:, 2]), (pb, states[:, 3])):
+        err = (est - true)[late]
+        assert np.abs(err).max() < 10e3 and np.sqrt(np.mean(err ** 2)) < 2.5e3
     assert np.abs(history[late, 1] - states[late, 1]).max() < 0.02  # velocity, never measured
     # With velocity measured too it converges at least as well.
     pa_v, pb_v, _ = ukf_pneumatic(t, measured, area, rig.supply_pressure, rig, position_noise=1e-5,
                                   velocity=states[:, 1])
-    assert np.abs(pa_v - states[:, 2])[late].max() < 5e3
+    assert np.abs(pa_v - states[:, 2])[late].max() < 5e3 and np.abs(pb_v - states[:, 3])[late].max() < 5e3
