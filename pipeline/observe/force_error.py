@@ -42,13 +42,23 @@ sqrt(alpha beta) makes the bracket a perfect square, i.e. negative
 semi-definite, not definite.  Case III (v = 0) gives k1 = k2 = 0 by the same
 formulas.
 
-Gain bound.  The gains scale like v/V; near an end stop at speed the
-correction rate max(|k1|, |k2|) max(A_a, A_b) can reach thousands per second.
-The integrator below is exact on this linear term, so the bound is not needed
-for stability; it limits how much sensor noise (acceleration, velocity) the
-correction injects.  Above ``gain_rate_limit`` [1/s] both gains are scaled by
-the same factor; in that region eq. (18) no longer holds and the observer
-moves towards the uncorrected model observer (k = 0).
+Gain magnitudes and bound.  As numbers the gains are large (1e4 to 1e5
+Pa/(N s) on the Festo axis), but what sets the stiffness is the correction
+rate max(|k1|, |k2|) max(A_a, A_b) [1/s].  With the text's case analysis it
+stays of the order of gamma |v| A / V of the *larger* chamber (the chamber
+whose term is cancelled is the one whose volume the branch condition bounds
+from below): over the whole stroke at most 20 1/s per m/s of piston speed
+on festo_slt20 and 28 1/s per m/s on ch4_centralized.  Other members of the family can be stiffer,
+e.g. theta = 0 with v > 0 near x = 0 gives k1 = -gamma v / V_a, a rate of
+gamma v A_a / V_a (130 1/s at 1 m/s 1 mm from the end).  The integrator is
+exact on this linear term, so no bound is needed for stability; the bound
+limits how much sensor noise (acceleration, velocity) the correction injects
+near the end stops.  Above ``gain_rate_limit`` [1/s] both gains are scaled by
+the same factor; there eq. (18) no longer holds and the observer moves towards
+the uncorrected model observer (k = 0).  The default
+(:data:`DEFAULT_GAIN_RATE_LIMIT`, 2000 1/s) therefore never binds for the
+text's gains on these rigs; it guards the other members of the family and
+rigs with tiny dead volumes.
 
 Input convention and integration as in :mod:`pipeline.observe.energy`
 (sample-and-hold, volume at the interval midpoint; acceleration held too),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from CoolProp.CoolProp import PropsSI
 
-from _observe_sim import (P_ATM, chemofluidic_rig, festo_rig, hand_built_chemofluidic_rig,
+from _observe_sim import (P_ATM, brief_festo_rig, chemofluidic_rig, festo_rig, hand_built_chemofluidic_rig,
                           reference_energy_chemofluidic, reference_energy_pneumatic, sine_inputs)
 from pipeline.observe import (chemofluidic_observer_constants, energy_observer_chemofluidic,
                               energy_observer_pneumatic, energy_step_chemofluidic, energy_step_pneumatic,
@@ -21,18 +21,19 @@ def _time(seconds):
 
 
 SCENARIOS = {
-    # name: (motion Hz, amplitude m, valve Hz, square valve)
-    "mid-stroke 1 Hz, sine valve 2 Hz": (1.0, 0.05, 2.0, False),
-    "near both end stops 2 Hz, sine valve 1.3 Hz": (2.0, 0.0745, 1.3, False),
-    "0.5 Hz, square valve 1 Hz (choked filling of the dead volume)": (0.5, 0.0745, 1.0, True),
+    # name: (rig, motion Hz, amplitude m, valve Hz, square valve)
+    "mid-stroke 1 Hz, sine valve 2 Hz": (festo_rig, 1.0, 0.05, 2.0, False),
+    "near both end stops 2 Hz, sine valve 1.3 Hz": (festo_rig, 2.0, 0.0745, 1.3, False),
+    "0.5 Hz, square valve 1 Hz (choked filling of the dead volume)": (festo_rig, 0.5, 0.0745, 1.0, True),
+    "hand-built rig, 2 cm3 dead volumes, 3 Hz": (brief_festo_rig, 3.0, 0.06, 2.0, False),
 }
 
 
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_pneumatic_observer_matches_tight_reference(scenario):
     """Step kernels vs solve_ivp(LSODA, rtol 1e-10) of the same held-input ODE: < 0.5 kPa at every sample."""
-    rig = festo_rig()
-    motion_hz, amp, valve_hz, square = SCENARIOS[scenario]
+    make_rig, motion_hz, amp, valve_hz, square = SCENARIOS[scenario]
+    rig = make_rig()
     t = _time(1.0)
     x, v, area = sine_inputs(t, rig.cylinder, rig.valve.max_area, motion_hz, amp, valve_hz, square=square)
     p0 = (475e3, P_ATM)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from _observe_sim import P_ATM, closed_loop_truth, festo_rig, reference_force_error, sine_inputs
+from _observe_sim import P_ATM, closed_loop_truth, festo_rig, reference_force_error
 from pipeline.observe import (force_error_gains, force_error_observer_pneumatic, force_error_step_pneumatic,
                               pressure_force_from_motion)
 from pipeline.observe.force_error import bounded_gains
