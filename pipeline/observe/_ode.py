@@ -171,25 +171,28 @@ def chamber_rhs(p, volume, volume_rate, effective_area, p_port, oc, flow_gain, v
 
 
 @njit(cache=True)
-def _secant_step(p, f0, h, volume, volume_rate, effective_area, p_port, oc, flow_gain, volume_gain,
-                    heat_term, heat_floor, heat_ramp):
+def _secant_step(p, f0, j_tangent, h, volume, volume_rate, effective_area, p_port, oc, flow_gain, volume_gain,
+                 heat_term, heat_floor, heat_ramp):
     """One predictor-corrector ERE step where the step travels as far as the chamber is from the port.
 
-    Predictor: ERE with the flow slope taken at a distance from the port of at
-    least the travel |f| h (a secant-sized slope: at the port itself the
-    tangent is unbounded and would freeze the estimate).  Corrector: ERE with
+    Predictor: ERE with the tangent ``j_tangent``, or, where the step travels
+    further than the chamber is from the port, with the flow slope taken at
+    the travel |f| h from the port (a secant-sized slope: at the port itself
+    the tangent is unbounded and would freeze the estimate).  Corrector: ERE with
     the secant slope between the start and the predicted end, which cannot
     step past the root of that secant (no overshoot of the equilibrium).
     Returns (corrected pressure, |corrected - predicted|).
     """
     gap = p - p_port
-    side = 1.0 if gap > 0.0 else -1.0
-    if gap == 0.0 and f0 < 0.0:
-        side = -1.0
-    g_reg = max(abs(gap), abs(f0) * h)
-    _, dmdot, _ = port_flow(p_port + side * g_reg, p_port, effective_area, oc)
-    _, dq = _heat(p, heat_term, heat_floor, heat_ramp)
-    j0 = (flow_gain * dmdot - volume_gain * volume_rate - dq) / volume
+    travel = abs(f0) * h
+    j0 = j_tangent
+    if travel > abs(gap):
+        side = 1.0 if gap > 0.0 else -1.0
+        if gap == 0.0 and f0 < 0.0:
+            side = -1.0
+        _, dmdot, _ = port_flow(p_port + side * travel, p_port, effective_area, oc)
+        _, dq = _heat(p, heat_term, heat_floor, heat_ramp)
+        j0 = (flow_gain * dmdot - volume_gain * volume_rate - dq) / volume
     p1 = p + f0 * phi1_step(j0, h)
     if p1 < PRESSURE_FLOOR:
         p1 = PRESSURE_FLOOR
@@ -242,8 +245,8 @@ def advance_chamber(p, volume, volume_rate, effective_area, p_port, oc, flow_gai
                 p = p + dp
         if hard:
             while True:
-                pc, err = _secant_step(p, f, h, volume, volume_rate, effective_area, p_port, oc,
-                                          flow_gain, volume_gain, heat_term, heat_floor, heat_ramp)
+                pc, err = _secant_step(p, f, jac, h, volume, volume_rate, effective_area, p_port, oc,
+                                       flow_gain, volume_gain, heat_term, heat_floor, heat_ramp)
                 if err <= LOCAL_TOL or h <= h_min:
                     break
                 h = max(h * max(0.2, 0.9 * math.sqrt(LOCAL_TOL / err)), h_min)

@@ -141,14 +141,17 @@ def _pair_rhs(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma, k1,
 
 
 @njit(cache=True)
-def _flow_slope(p, f_i, h, va, dv, eff, port, oc, grt, gamma):
-    """Chamber-own slope for the predictor: tangent, or taken at least |f| h away from the port."""
+def _flow_slope(p, f_i, j_own, h, va, dv, eff, port, oc, grt, gamma):
+    """Chamber-own slope for the predictor: the tangent ``j_own``, or taken |f| h from the port
+    when the step travels further than that (see :func:`pipeline.observe._ode._secant_step`)."""
     gap = p - port
+    travel = abs(f_i) * h
+    if travel <= abs(gap):
+        return j_own
     side = 1.0 if gap > 0.0 else -1.0
     if gap == 0.0 and f_i < 0.0:
         side = -1.0
-    g_reg = max(abs(gap), abs(f_i) * h)
-    _, dm, _ = port_flow(port + side * g_reg, port, eff, oc)
+    _, dm, _ = port_flow(port + side * travel, port, eff, oc)
     return (grt * dm - gamma * dv) / va
 
 
@@ -181,8 +184,8 @@ def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma,
                     hard = (pa - pca) * (pa + da - pca) < 0.0 or (pb - pcb) * (pb + db - pcb) < 0.0
         if hard:
             while True:
-                sa = _flow_slope(pa, fa, h, va, dva, eff, port_a, oc, grt, gamma)
-                sb = _flow_slope(pb, fb, h, vb, dvb, eff, port_b, oc, grt, gamma)
+                sa = _flow_slope(pa, fa, j11 + k1 * aa, h, va, dva, eff, port_a, oc, grt, gamma)
+                sb = _flow_slope(pb, fb, j22 - k2 * ab, h, vb, dvb, eff, port_b, oc, grt, gamma)
                 pa1, pb1 = phi1_times_2x2(h * (sa - k1 * aa), h * j12, h * j21, h * (sb + k2 * ab), h * fa, h * fb)
                 pa1 = max(pa + pa1, PRESSURE_FLOOR)
                 pb1 = max(pb + pb1, PRESSURE_FLOOR)
