@@ -128,7 +128,7 @@ def test_convergence_from_atmospheric_and_lyapunov_never_increases():
 
     The truth is the same ODE from the true initial state (scipy); the motion is
     2 Hz, 30 mm, the valve a 1.5 Hz sine at full opening.  The estimate
-    converges (< 1 kPa from 1.2 s on) and eq. (5), evaluated with the volumes at
+    converges (< 1 kPa from 0.5 s on; measured: from 0.18 s) and eq. (5), with the volumes at
     the samples, never grows by more than the input convention's no-flow factor
     (1 + u^3/12 per sample) plus the kernel's local error (5 Pa).
     """
@@ -143,7 +143,7 @@ def test_convergence_from_atmospheric_and_lyapunov_never_increases():
     pa, pb = energy_observer_pneumatic(t, x, v, area, rig.supply_pressure, rig)
     assert pa[0] == P_ATM and pb[0] == P_ATM
     ea, eb = truth[:, 0] - pa, truth[:, 1] - pb
-    settled = t >= 1.2
+    settled = t >= 0.5
     assert np.abs(ea[settled]).max() < 1000.0 and np.abs(eb[settled]).max() < 1000.0
 
     va = cyl.dead_volume_a + cyl.area_a * x
