@@ -88,7 +88,11 @@ TRACKING_START = 1.5
 MID_STROKE = 2.0 * 0.0254
 #: Edge time of the square wave [s] (7th-order smoothstep; peak 0.44 m/s for the 30 mm step).
 SQUARE_EDGE_TIME = 0.15
-#: Sliding-mode gains (lambda [1/s], k [m^2], phi [m/s^2]); chosen for this rig, see the report.
+#: Sliding-mode gains (lambda [1/s], k [m^2], phi [m/s^2]), the same for every run: lambda = 30 1/s (error
+#: dynamics ~5 Hz, below the ~15 Hz load resonance and the 25 Hz spool loop), k = 10% of the valve area,
+#: phi = 2 m/s^2.  Picked from a small grid (lambda 10-30, k 0.5-2e-7, phi 2-10) on the 0.5 Hz sine with
+#: every effect on, for the best tracking: with the spool loop and the 0.5 mm overlap every setting that
+#: tracks well sits in a ~17 Hz limit cycle of the spool; lower lambda removes it but lags by ~10 mm.
 SMC_GAINS = SlidingModeGains(lambda_=30.0, k=2.0e-7, phi=2.0)
 #: RK4 substeps per 1 ms sample, and spool steps per substep.
 N_SUBSTEPS = 20
@@ -331,7 +335,9 @@ class _GaugeSensor:
 # ------------------------------------------------------------------------------------- closed loop
 
 
-@njit(cache=True)
+# Not cached on purpose: numba re-validates a cached kernel against its own file only, and this one
+# inlines the observer (pipeline.observe) and the plant; compiling it takes ~5 s once per process.
+@njit(cache=False)
 def _advance(y, aux, estimate, xm, vm, measured_area, prm, h_obs, q_obs, inlet_delayed, spool_input, ideal_spool,
              tank_set, dt, truth_packed, extra_packed, nominal_packed):
     """One sample of the loop's numeric part: observer (eq. 22) over the coming sample, then the plant.

@@ -44,7 +44,8 @@ here):
   to the ambient.  T_phys = T_amb + sigma (T - T_amb) maps the model's
   bookkeeping temperature T (below) to a physical one, sigma = 0.271 putting
   the pack's outflow (1198 K in the bookkeeping) at the adiabatic
-  decomposition temperature (538 K) (:func:`physical_temperature_scale`).
+  decomposition temperature (538 K) (:func:`physical_temperature_scale`);
+  T_phys serves the wall loss only, the logged temperature is T.
   The loss fades as the gas cools: hence the slowly decaying pressure after
   the inlet closes (Fig. 2-6), and a chamber at rest is not pulled below the
   wall temperature.
@@ -57,7 +58,7 @@ here):
 - Ch. IV: **spool dynamics** (voice coil, seal friction, 25 Hz PID loop and the
   0.65 mm / 100 Hz dither, driven by the emulator through a coil force),
   **discharge coefficient that falls at small spool openings**, **tube losses**
-  between reservoir and valve (a series orifice, rule of eq. 7),
+  (a series orifice on each valve path, the rule of eq. 7),
   **Stribeck friction** on the piston.
 - **parameter scatter** (seeded; applied to the truth rig by :func:`scatter_rig`).
 
@@ -71,7 +72,7 @@ would diverge).  The plant therefore keeps the model's energy flows (they set
 the pressure) and moves with each enthalpy flow H the mass it carries at the
 upstream gas's own temperature, H / (c_p T_up); the catalyst inflow brings the
 decomposed mass.  T is then the temperature consistent with the model's energy
-balance and the ideal-gas law (about 1200 K in a reservoir in steady use, see
+balance and the ideal-gas law (1000 to 1200 K in a reservoir in use, see
 :mod:`pipeline.physics.catalyst` on why the model's gas is that hot), it is
 well behaved (adiabatic on discharge) and it drives the dynamic wall loss.
 
@@ -90,10 +91,17 @@ negative heat.
 Integration: per substep (10 to 20 per 1 ms sample) the valve openings and
 the catalyst pack are advanced exactly (exponential updates with their inputs
 held; the liquid flow taken at the downstream pressure extrapolated to the
-substep's middle, so the coupling is second order), then the gas volumes, wall and bed temperatures and the load by
-classical RK4 with the catalyst's mean outputs over the substep held; the
-spool by :func:`pipeline.physics.valve.spool_step` on a finer grid with the
-coil force held over the sample.  Tests compare against scipy ``solve_ivp``.
+substep's middle, so the coupling is second order), then the gas volumes,
+wall and bed temperatures and the load by classical RK4 with the catalyst's
+mean outputs over the substep held (piston stick capture at velocity
+reversals, inelastic end stops); the spool by
+:func:`pipeline.physics.valve.spool_step` on a finer grid with the coil force
+held over the sample.  Tests compare against scipy ``solve_ivp`` (agreement
+to ~1e-6 of the pressure).
+
+Numba cache caveat: the njit kernels here are compiled with ``cache=True``;
+numba re-validates a cached kernel against its own source file only, so after
+editing a physics function they call, delete ``__pycache__/*.nb*``.
 """
 
 from __future__ import annotations
