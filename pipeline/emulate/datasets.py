@@ -20,6 +20,11 @@ from pipeline.emulate.catalogue import catalogue, find, simulate
 from pipeline.emulate.quicklook import quicklook
 
 MANIFEST_NAME = "manifest.json"
+
+#: Decimals per SI unit in the shipped files: 0.1 Pa, 1 nm, 0.1 um/s, 10 um/s^2,
+#: 1 mK, 1e-12 m^2 (1e-6 mm^2) -- far below every sensor's ADC step and every error we audit, and
+#: what keeps the shipped folder under 50 MB.
+DATASET_DECIMALS = {"Pa": 1, "m/s": 7, "m/s**2": 5, "K": 3, "m**2": 12}
 MANIFEST_VERSION = 1
 
 
@@ -35,7 +40,7 @@ class BuiltDataset:
 
 def build_one(name: str, outdir: str | os.PathLike) -> BuiltDataset:
     """Simulate one experiment and write its files into ``outdir``."""
-    from pipeline.logformat import file_sha256, write_csv, write_mcap
+    from pipeline.logformat import COMPACT_DECIMALS, file_sha256, write_csv, write_mcap
 
     exp = find(name)
     log = simulate(exp)
@@ -44,7 +49,7 @@ def build_one(name: str, outdir: str | os.PathLike) -> BuiltDataset:
     files: dict[str, dict[str, Any]] = {}
     for fmt in exp.formats:
         path = out / f"{exp.name}.{fmt}"
-        (write_mcap if fmt == "mcap" else write_csv)(log, path)
+        (write_mcap if fmt == "mcap" else write_csv)(log, path, decimals={**COMPACT_DECIMALS, **DATASET_DECIMALS})
         files[fmt] = {"file": path.name, "sha256": file_sha256(path), "bytes": path.stat().st_size}
     metrics = quicklook(log)
     entry = {
@@ -101,3 +106,29 @@ def compare_checksums(manifest: dict[str, Any], reference_path: str | os.PathLik
             elif ref_files[key] != f["sha256"]:
                 problems.append(f"{f['file']}: sha256 {f['sha256'][:12]} differs from {ref_files[key][:12]}")
     return problems
+
+
+def manifest_table_markdown(manifest: dict[str, Any]) -> str:
+    """The shipped-datasets table of datasets/README.md, generated from a manifest.
+
+    Metrics are shown in lab units (mm, atm, kPa) via pint; the manifest keeps SI.
+    """
+    from pipeline.units import ureg
+
+    def show(value, unit, display, digits):
+        if value is None or value != value:
+            return ""
+        return f"{ureg.Quantity(value, unit).to(display).magnitude:.{digits}f}"
+
+    rows = ["| experiment | figures | rig | mode | duration [s] | files | tracking RMS [mm] "
+            "| observer max error A / B [atm] | peak pressure [kPa] |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for d in manifest["datasets"]:
+        m = d["metrics"]
+        obs = " / ".join(x for x in (show(m.get("observer_max_error_a"), "Pa", "atm", 2),
+                                     show(m.get("observer_max_error_b"), "Pa", "atm", 2)) if x)
+        files = ", ".join(f"`{f['file']}`" for f in d["files"].values())
+        rows.append(f"| `{d['experiment']}` | {', '.join(d['figures'])} | {d['rig']} | {d['mode']} "
+                    f"| {d['duration']:g} | {files} | {show(m.get('tracking_rms'), 'm', 'mm', 2)} | {obs} "
+                    f"| {show(m.get('peak_pressure'), 'Pa', 'kPa', 0)} |")
+    return "\n".join(rows)

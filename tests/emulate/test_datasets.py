@@ -1,0 +1,80 @@
+"""The shipped datasets: complete, checksummed, and reproducible by a rebuild."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from pipeline.emulate import catalogue, datasets
+from pipeline.logformat import file_sha256
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = ROOT / "datasets"
+MANIFEST = SHIPPED / datasets.MANIFEST_NAME
+
+#: Every figure family of FIGURES.md (the dissertation's numbering).
+FIGURE_FAMILIES = [
+    "2-5", "2-6a", "2-6b", "2-6c", "2-6d", "2-6e", "2-6f", "2-7a", "2-7b", "2-8a", "2-8b", "2-9",
+    "3-3", "3-4", "3-5", "3-6", "3-7", "3-8", "3-9", "3-10", "3-11",
+    "4-2", "4-3", "4-4", "4-5", "4-6",
+]
+
+
+def _manifest():
+    return json.loads(MANIFEST.read_text())
+
+
+def test_catalogue_covers_every_figure_family():
+    covered = {f for e in catalogue.catalogue() for f in e.figures}
+    # a family id like "2-7a" may be covered as "2-7a" itself; "3-3" by any "3-3*"
+    missing = [f for f in FIGURE_FAMILIES if not any(c == f or c.startswith(f) for c in covered)]
+    assert not missing, f"no experiment reproduces {missing}"
+
+
+def test_figures_comparing_modes_have_both_runs():
+    by_fig: dict[str, set[str]] = {}
+    for e in catalogue.catalogue():
+        for f in e.figures:
+            by_fig.setdefault(f, set()).add(e.mode)
+    for fig in ("3-8", "3-9", "3-10", "4-3", "4-4", "4-5", "4-6"):
+        assert {"sensors", "observer"} <= by_fig.get(fig, set()), fig
+
+
+def test_manifest_lists_every_experiment_with_existing_files():
+    m = _manifest()
+    names = [d["experiment"] for d in m["datasets"]]
+    assert names == [e.name for e in catalogue.catalogue()]
+    for d in m["datasets"]:
+        assert "mcap" in d["files"]
+        for f in d["files"].values():
+            path = SHIPPED / f["file"]
+            assert path.is_file(), path
+            assert file_sha256(path) == f["sha256"], f"{path} does not match the manifest"
+
+
+def test_datasets_folder_is_small():
+    total = sum(p.stat().st_size for p in SHIPPED.iterdir() if p.is_file())
+    assert total < 50e6
+
+
+def _fastest(kind_prefixes):
+    """The shortest experiment of each kind (a few rebuilds keep the test quick)."""
+    chosen = {}
+    for e in catalogue.catalogue():
+        k = e.kind
+        if k in kind_prefixes and (k not in chosen or e.duration < chosen[k].duration):
+            chosen[k] = e
+    return [e.name for e in chosen.values()]
+
+
+@pytest.mark.slow
+def test_rebuild_reproduces_checksums(tmp_path):
+    names = _fastest({"pneumatic_servo", "held_cylinder", "chemofluidic_servo"})
+    built = datasets.build(tmp_path, names, workers=1)
+    problems = datasets.compare_checksums(built, MANIFEST)
+    assert not problems, problems
+
+
+def test_readme_table_matches_manifest():
+    text = (SHIPPED / "README.md").read_text()
+    assert datasets.manifest_table_markdown(_manifest()) in text, "regenerate the table in datasets/README.md"
