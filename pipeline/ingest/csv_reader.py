@@ -1,0 +1,599 @@
+"""CSV logs: our native layout, lab DAQ exports with a header, headerless files with a rig config.
+
+``read_csv(path, config=None) -> RawLog`` reads the columns as they are in the
+file (names, units as written, samples per column); mapping to canonical
+channels and SI units is :mod:`pipeline.ingest.canonical`'s job.
+
+What it understands:
+
+- leading comment lines starting with ``#``; ``# key: <JSON>`` lines of our
+  native layout (``format``, ``completeness``, ``warnings``, ``meta.<key>``)
+  become the raw log's completeness, warnings and metadata; other comment
+  lines are kept in ``metadata["file_comments"]``;
+- a header ``name [unit]`` per column (the unit may be absent: ``name``), or
+  no header (detected when every field of the first line is a number, or
+  ``csv.header = false`` in the config) with the column names from
+  ``csv.columns`` or ``column = i`` in the config;
+- comma, semicolon and tab delimiters, sniffed from the first lines (the
+  config's ``csv.delimiter`` wins); a decimal comma with ``;`` or tab
+  delimiters (``csv.decimal``, or detected when the numbers hold commas and
+  no points);
+- the time column: the config's ``time.source``/``time.column``, else a
+  column named ``time`` or ``t``; in s, ms, ... from its header unit or the
+  config's ``time.unit``; any (irregular) spacing;
+- an empty field is an absent sample (the column has no sample at that
+  instant); ``nan``/``inf`` text is a value (a sensor dropout: validation
+  rejects it later, naming channel and time); a trailing delimiter on every
+  line is tolerated.
+
+Bad input: empty file -> :class:`FileEmptyError`; header but no rows ->
+:class:`NoMessagesError`; ragged rows, non-numeric cells, rows without a time
+-> :class:`CsvFormatError` naming the file, the line number (1-based, as an
+editor shows it) and the column; decreasing or repeated time ->
+:class:`TimestampError` naming the line and the times; not text ->
+:class:`NotALogError`.
+
+Speed: the bulk parse is ``pyarrow.csv`` (multi-threaded, from a memory map
+starting after the comment lines).  If it refuses the data, a strict
+line-by-line parse either finds the offending line (and raises) or, when
+pyarrow was only stricter than our rules, produces the table itself.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import UnitError
+from pipeline.ingest.config import RigConfig, load_config
+from pipeline.ingest.errors import (
+    ChannelUnitError,
+    ConfigError,
+    CsvFormatError,
+    FileEmptyError,
+    NoMessagesError,
+    NotALogError,
+    TimestampError,
+)
+from pipeline.units import parse_unit, to_si
+
+__all__ = ["CsvColumn", "CsvTable", "parse_csv", "read_csv"]
+
+_HEADER_FIELD = re.compile(r"^(?P<name>.*?)\s*\[(?P<unit>[^\[\]]*)\]$")
+_NUMBER = re.compile(r"^[-+]?((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|nan|inf|infinity)$", re.IGNORECASE)
+_NUMBER_COMMA = re.compile(r"^[-+]?((\d+,?\d*|,\d+)([eE][-+]?\d+)?|nan|inf|infinity)$", re.IGNORECASE)
+_TIME_NAMES = ("time", "t")
+_TRAILING = "\x00trailing"  # name of the empty column a trailing delimiter makes
+_PREFIX_BYTES = 1 << 16
+_SNIFF_LINES = 20
+
+
+@dataclass
+class CsvColumn:
+    """One column of the file: samples where the field was not empty."""
+
+    name: str
+    unit: str | None
+    time_s: np.ndarray
+    values: np.ndarray
+    index: int
+
+
+@dataclass
+class CsvTable:
+    """What :func:`parse_csv` found in the file (before the RawLog is built)."""
+
+    path: Path
+    columns: list[CsvColumn]
+    time_s: np.ndarray
+    time_name: str
+    time_unit: str
+    delimiter: str
+    decimal: str
+    header: bool
+    metadata: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    completeness: str = "complete"
+
+
+# ------------------------------------------------------------------ preamble
+
+
+@dataclass
+class _Preamble:
+    text_lines: list[str]  # the lines after the comments (up to _SNIFF_LINES + 1)
+    first_line: int  # 1-based line number of text_lines[0]
+    offset: int  # byte offset of text_lines[0]
+    comments: list[str]
+    encoding: str
+
+
+def _read_preamble(path: Path) -> _Preamble:
+    """Comment lines, the byte offset of the first other line and a sample of lines."""
+    head = b""
+    eof = False
+    with open(path, "rb") as stream:
+        # Read until the comments are over and a few more lines are in hand.
+        while True:
+            chunk = stream.read(_PREFIX_BYTES)
+            if not chunk:
+                eof = True
+                break
+            head += chunk
+            complete = head.split(b"\n")[:-1]
+            n_preamble = next((k for k, raw in enumerate(complete) if not _is_preamble_line(raw)), len(complete))
+            if len(complete) - n_preamble > _SNIFF_LINES:
+                break
+    if not head:
+        raise FileEmptyError(path, "file is empty (0 bytes)")
+    if b"\x00" in head:
+        raise NotALogError(path, "not a text file (NUL bytes); not a CSV log")
+    base = 3 if head.startswith(b"\xef\xbb\xbf") else 0  # UTF-8 byte-order mark
+    lines = head[base:].split(b"\n")
+    if not eof:
+        lines = lines[:-1]  # the prefix may end inside the last line
+    encoding = "utf-8"
+    try:
+        b"\n".join(lines).decode("utf-8")
+    except UnicodeDecodeError:
+        encoding = "latin-1"  # old DAQ software; the numbers are ASCII either way
+    comments: list[str] = []
+    offset = base
+    index = 0
+    while index < len(lines) and _is_preamble_line(lines[index]):
+        text = lines[index].decode(encoding, errors="replace").strip()
+        if text:
+            comments.append(text)
+        offset += len(lines[index]) + 1
+        index += 1
+    sample = [raw.decode(encoding, errors="replace").rstrip("\r") for raw in lines[index : index + _SNIFF_LINES + 1]]
+    return _Preamble(sample, index + 1, offset, comments, encoding)
+
+
+def _is_preamble_line(raw: bytes) -> bool:
+    stripped = raw.strip()
+    return not stripped or stripped.startswith(b"#")
+
+
+def _comment_metadata(comments: list[str], path: Path) -> tuple[dict[str, Any], list[str], str]:
+    """Native ``# key: <JSON>`` lines -> metadata, warnings, completeness."""
+    metadata: dict[str, Any] = {}
+    warnings: list[str] = []
+    completeness = "complete"
+    other: list[str] = []
+    for line in comments:
+        body = line[1:].strip()
+        key, sep, value = body.partition(": ")
+        try:
+            parsed = json.loads(value) if sep else None
+        except ValueError:
+            sep = ""
+        if not sep or not key:
+            other.append(body)
+            continue
+        if key.startswith("meta."):
+            metadata[key[5:]] = parsed
+        elif key == "completeness":
+            if parsed in ("complete", "truncated", "corrupt"):
+                completeness = parsed
+            else:
+                warnings.append(f"file says completeness {parsed!r}; ignored")
+        elif key == "warnings":
+            if isinstance(parsed, list) and all(isinstance(w, str) for w in parsed):
+                warnings.extend(parsed)
+            else:
+                warnings.append("file's '# warnings:' line is not a list of strings; ignored")
+        elif key in ("format", "format_version"):
+            metadata["file_" + key] = parsed
+        else:
+            other.append(body)
+    if other:
+        metadata["file_comments"] = other
+    return metadata, warnings, completeness
+
+
+# ------------------------------------------------------------------ sniffing
+
+
+def _sniff_delimiter(lines: list[str]) -> str:
+    """Tab if it splits every sample line, else ';' if it does, else ','.
+
+    (';' before ',' because ';' files often carry decimal commas, which split
+    as consistently as real delimiters.)  A ragged line is then reported by
+    the parser with its line number.
+    """
+    for delimiter in ("\t", ";"):
+        if all(len(_split(line, delimiter)) > 1 for line in lines):
+            return delimiter
+    return ","
+
+
+def _split(line: str, delimiter: str) -> list[str]:
+    if '"' not in line:
+        return line.split(delimiter)
+    return next(csv.reader([line], delimiter=delimiter), [])
+
+
+def _is_number(text: str, decimal: str) -> bool:
+    text = text.strip().strip('"').strip()
+    return bool((_NUMBER_COMMA if decimal == "," else _NUMBER).match(text))
+
+
+def _sniff_decimal(rows: list[list[str]], delimiter: str) -> str:
+    if delimiter == ",":
+        return "."
+    cells = [c.strip() for row in rows for c in row if c.strip()]
+    if any("," in c for c in cells) and not any("." in c for c in cells):
+        if all(_is_number(c, ",") for c in cells):
+            return ","
+    return "."
+
+
+# ------------------------------------------------------------------ parsing
+
+
+def _header_fields(fields: list[str], path: Path, line_no: int, delimiter: str) -> tuple[list[str], list[str | None]]:
+    names: list[str] = []
+    units: list[str | None] = []
+    for j, raw in enumerate(fields):
+        text = raw.strip().strip('"').strip()
+        match = _HEADER_FIELD.match(text)
+        name, unit = (match.group("name").strip(), match.group("unit").strip() or None) if match else (text, None)
+        if not name:
+            raise CsvFormatError(path, f"line {line_no}, column {j + 1}: empty column name in the header")
+        if "[" in name or "]" in name:
+            raise CsvFormatError(path, f"line {line_no}, column {j + 1}: header field {text!r} is not 'name [unit]'")
+        names.append(name)
+        units.append(unit)
+    seen: set[str] = set()
+    for j, name in enumerate(names):
+        if name in seen:
+            raise CsvFormatError(path, f"line {line_no}, column {j + 1}: column name {name!r} repeated in the header")
+        seen.add(name)
+    return names, units
+
+
+def _strict_parse(
+    path: Path, offset: int, first_line: int, names: list[str], delimiter: str, decimal: str, encoding: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Line-by-line parse with our rules; raises CsvFormatError at the first bad line.
+
+    Returns (values, present) arrays of shape (rows, columns).  Used when
+    pyarrow refuses the file, to name the line (and column) or to read it
+    anyway when pyarrow was only stricter than these rules.
+    """
+    width = len(names)
+    pattern = _NUMBER_COMMA if decimal == "," else _NUMBER
+    rows: list[list[float]] = []
+    present_rows: list[list[bool]] = []
+    with open(path, "rb") as stream:
+        stream.seek(offset)
+        text = io.TextIOWrapper(stream, encoding=encoding, errors="replace", newline="")
+        reader = csv.reader(text, delimiter=delimiter, strict=True)
+        line_before = 0
+        try:
+            for fields in reader:
+                line_no = first_line + line_before
+                line_before = reader.line_num
+                if not fields or (len(fields) == 1 and not fields[0].strip()):
+                    continue  # empty line
+                if len(fields) == width + 1 and names[-1] != _TRAILING and not fields[-1].strip():
+                    fields = fields[:-1]
+                if len(fields) != width:
+                    raise CsvFormatError(
+                        path,
+                        f"line {line_no}: ragged row, {len(fields)} fields where the header has {width} "
+                        f"(delimiter {delimiter!r})",
+                    )
+                values: list[float] = []
+                present: list[bool] = []
+                for j, cell in enumerate(fields):
+                    text_cell = cell.strip()
+                    if not text_cell or names[j] == _TRAILING:
+                        values.append(math.nan)
+                        present.append(False)
+                        continue
+                    if not pattern.match(text_cell):
+                        raise CsvFormatError(
+                            path,
+                            f"line {line_no}, column {j + 1} ({names[j]!r}): {cell!r} is not a number"
+                            + (" (decimal comma)" if decimal == "," else ""),
+                        )
+                    values.append(float(text_cell.replace(",", ".") if decimal == "," else text_cell))
+                    present.append(True)
+                rows.append(values)
+                present_rows.append(present)
+        except csv.Error as exc:
+            raise CsvFormatError(path, f"line {first_line + line_before}: {exc}") from exc
+    if not rows:
+        return np.empty((0, width)), np.empty((0, width), dtype=bool)
+    return np.asarray(rows, dtype=float), np.asarray(present_rows, dtype=bool)
+
+
+def _arrow_parse(
+    path: Path, offset: int, names: list[str], delimiter: str, decimal: str
+) -> tuple[list[np.ndarray], list[np.ndarray | None]] | None:
+    """pyarrow bulk parse; None if pyarrow refuses (then the strict parser decides)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    float64 = pa.float64()
+    read = pacsv.ReadOptions(column_names=names, use_threads=True, block_size=8 << 20)
+    parse = pacsv.ParseOptions(delimiter=delimiter, newlines_in_values=False, ignore_empty_lines=True)
+    convert = pacsv.ConvertOptions(
+        column_types={name: float64 for name in names},
+        null_values=[""],
+        strings_can_be_null=False,
+        quoted_strings_can_be_null=True,
+        decimal_point=decimal,
+    )
+    try:
+        with pa.memory_map(str(path), "r") as source:
+            source.seek(offset)
+            table = pacsv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
+    except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError, UnicodeDecodeError):
+        return None
+    values: list[np.ndarray] = []
+    present: list[np.ndarray | None] = []
+    for j in range(table.num_columns):
+        column = table.column(j)
+        data = column.to_numpy()  # nulls -> NaN for float columns
+        values.append(np.ascontiguousarray(data, dtype=float))
+        present.append(None if column.null_count == 0 else ~np.asarray(column.is_null().to_numpy(zero_copy_only=False)))
+    return values, present
+
+
+def _data_line_of_row(path: Path, offset: int, first_line: int, row: int, encoding: str) -> int:
+    """1-based file line of data row ``row`` (empty lines are skipped, as the parsers do)."""
+    seen = -1
+    with open(path, "rb") as stream:
+        stream.seek(offset)
+        for k, raw in enumerate(stream):
+            if raw.strip():
+                seen += 1
+                if seen == row:
+                    return first_line + k
+    return first_line + row
+
+
+def _resolve_time(
+    names: list[str], units: list[str | None], config: RigConfig | None, path: Path
+) -> tuple[int, str]:
+    """Column index of the time axis and its unit."""
+    if config is not None and config.time.column is not None:
+        index = config.time.column
+        if index >= len(names):
+            raise ConfigError(config.path, f"rig config key 'time.column': {index} but {path} has {len(names)} columns")
+    elif config is not None and config.time.source is not None:
+        if config.time.source not in names:
+            raise ConfigError(
+                config.path, f"rig config key 'time.source': no column {config.time.source!r} in {path} (columns: {names})"
+            )
+        index = names.index(config.time.source)
+    else:
+        lowered = [n.lower() for n in names]
+        index = next((lowered.index(n) for n in _TIME_NAMES if n in lowered), -1)
+        if index < 0:
+            first_unit = units[0] if units else None
+            if first_unit is not None and _is_time_unit(first_unit):
+                index = 0
+            else:
+                raise CsvFormatError(
+                    path, f"no time column: name one 'time [s]' (or give time.source in a rig config); columns: {names}"
+                )
+    header_unit = units[index]
+    config_unit = config.time.unit if config is not None else None
+    if header_unit is not None and config_unit is not None and not _same_unit(header_unit, config_unit):
+        raise ChannelUnitError(
+            path, f"time column {names[index]!r}: header says [{header_unit}], rig config time.unit says {config_unit!r}"
+        )
+    unit = config_unit or header_unit
+    if unit is None:
+        raise ChannelUnitError(
+            path, f"time column {names[index]!r} has no unit: write '{names[index]} [s]' or give time.unit in a rig config"
+        )
+    if not _is_time_unit(unit):
+        raise ChannelUnitError(path, f"time column {names[index]!r}: unit {unit!r} is not a unit of time")
+    return index, unit
+
+
+def _is_time_unit(unit: str) -> bool:
+    try:
+        return parse_unit(unit).si_unit == "s"
+    except UnitError:
+        return False
+
+
+def _same_unit(a: str, b: str) -> bool:
+    try:
+        pa, pb = parse_unit(a), parse_unit(b)
+    except UnitError:
+        return a.strip() == b.strip()
+    if pa.gauge != pb.gauge or pa.si_unit != pb.si_unit:
+        return False
+    return math.isclose(float(to_si(1.0, a, gauge=False)), float(to_si(1.0, b, gauge=False)), rel_tol=1e-12)
+
+
+def parse_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLike[str] | None = None) -> CsvTable:
+    """Parse a CSV log into columns (names and units as in the file, time in seconds).
+
+    See the module docstring for the layouts and errors.
+    """
+    path = Path(path)
+    config = load_config(config)
+    if os.path.getsize(path) == 0:
+        raise FileEmptyError(path, "file is empty (0 bytes)")
+    pre = _read_preamble(path)
+    metadata, warnings, completeness = _comment_metadata(pre.comments, path)
+    sample = [line for line in pre.text_lines if line.strip()]
+    if not sample:
+        raise NoMessagesError(path, "no header and no data rows (only comments or blank lines)")
+
+    options = config.csv if config is not None else None
+    delimiter = options.delimiter if options and options.delimiter else _sniff_delimiter(sample)
+    split = [_split(line, delimiter) for line in sample]
+    first = split[0]
+    if options is not None and options.decimal != ".":
+        decimal = options.decimal
+    else:
+        body = split[1:] if not all(_is_number(c, ".") or not c.strip() for c in first) else split
+        decimal = _sniff_decimal(body, delimiter)
+        if decimal == ",":
+            warnings.append(f"decimal comma detected (delimiter {delimiter!r})")
+    looks_numeric = all(_is_number(c, decimal) or not c.strip() for c in first)
+    header = options.header if options is not None and options.header is not None else not looks_numeric
+    header_line = pre.first_line
+    data_offset = pre.offset
+
+    if header:
+        header_fields = first[:-1] if len(first) > 1 and not first[-1].strip() else first  # trailing delimiter
+        names, units = _header_fields(header_fields, path, header_line, delimiter)
+        raw_first = _first_raw_line(path, pre.offset)
+        data_offset = pre.offset + len(raw_first)
+        data_first_line = header_line + 1
+        if options is not None and options.columns is not None:
+            if len(options.columns) != len(names):
+                raise ConfigError(
+                    config.path,
+                    f"rig config key 'csv.columns': {len(options.columns)} names, but {path} has {len(names)} columns",
+                )
+            names = list(options.columns)
+    else:
+        data_first_line = header_line
+        width = len(first)
+        if options is not None and options.columns is not None:
+            names = list(options.columns)
+            if len(names) != width and not (len(names) == width - 1 and not first[-1].strip()):
+                raise CsvFormatError(
+                    path, f"line {header_line}: {width} fields, but the rig config's csv.columns names {len(names)}"
+                )
+        elif config is not None:
+            names = [f"column_{j}" for j in range(width)]
+            if not first[-1].strip() and width > 1:
+                names = names[:-1]
+        else:
+            raise CsvFormatError(
+                path,
+                f"line {header_line}: no header line (the first line is all numbers); "
+                "give a rig config with csv.columns or channels.<name>.column",
+            )
+        units = [None] * len(names)
+
+    # A trailing delimiter on every line makes one more (empty) field.
+    data_sample = split[1:] if header else split
+    if names and data_sample and all(len(r) == len(names) + 1 and not r[-1].strip() for r in data_sample):
+        names = names + [_TRAILING]
+        units = units + [None]
+
+    time_index, time_unit = _resolve_time(names, units, config, path)
+    parsed = _arrow_parse(path, data_offset, names, delimiter, decimal)
+    if parsed is None:
+        table, present = _strict_parse(path, data_offset, data_first_line, names, delimiter, decimal, pre.encoding)
+        values = [table[:, j].copy() for j in range(len(names))]
+        presence = [None if present[:, j].all() else present[:, j].copy() for j in range(len(names))]
+    else:
+        values, presence = parsed
+    n_rows = values[0].size if values else 0
+    if n_rows == 0:
+        raise NoMessagesError(path, f"header (line {header_line}) but no data rows" if header else "no data rows")
+
+    raw_time = values[time_index]
+    if presence[time_index] is not None:
+        row = int(np.flatnonzero(~presence[time_index])[0])
+        line = _data_line_of_row(path, data_offset, data_first_line, row, pre.encoding)
+        raise CsvFormatError(path, f"line {line}, column {time_index + 1} ({names[time_index]!r}): empty time field")
+    try:
+        time_s = to_si(raw_time, time_unit, expect="s")
+    except UnitError as exc:
+        raise ChannelUnitError(path, f"time column {names[time_index]!r}: {exc}") from exc
+    _check_time(time_s, raw_time, names[time_index], time_unit, path, data_offset, data_first_line, pre.encoding)
+
+    columns: list[CsvColumn] = []
+    for j, name in enumerate(names):
+        if j == time_index or name == _TRAILING:
+            continue
+        mask = presence[j]
+        if mask is None:
+            columns.append(CsvColumn(name, units[j], time_s, values[j], j))
+        else:
+            columns.append(CsvColumn(name, units[j], time_s[mask], values[j][mask], j))
+    metadata["csv_columns"] = [n for n in names if n != _TRAILING]
+    return CsvTable(
+        path, columns, time_s, names[time_index], time_unit, delimiter, decimal, header, metadata, warnings, completeness
+    )
+
+
+def _first_raw_line(path: Path, offset: int) -> bytes:
+    with open(path, "rb") as stream:
+        stream.seek(offset)
+        return stream.readline()
+
+
+def _check_time(
+    time_s: np.ndarray, raw: np.ndarray, name: str, unit: str, path: Path, offset: int, first_line: int, encoding: str
+) -> None:
+    """Time must be finite and strictly increasing; the error names the line."""
+    finite = np.isfinite(time_s)
+    if not finite.all():
+        row = int(np.flatnonzero(~finite)[0])
+        line = _data_line_of_row(path, offset, first_line, row, encoding)
+        raise TimestampError(path, f"line {line}: time column {name!r} is {float(raw[row])!r} (not a finite time)")
+    if time_s.size > 1:
+        step = np.diff(time_s)
+        bad = np.flatnonzero(step <= 0.0)
+        if bad.size:
+            row = int(bad[0]) + 1
+            line = _data_line_of_row(path, offset, first_line, row, encoding)
+            kind = "repeats" if step[bad[0]] == 0.0 else "goes back"
+            raise TimestampError(
+                path,
+                f"line {line}: time column {name!r} {kind}: t = {float(raw[row])!r} {unit} after "
+                f"{float(raw[row - 1])!r} {unit} (time must increase)",
+            )
+
+
+def read_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLike[str] | None = None):
+    """Read a CSV log into a :class:`~pipeline.ingest.raw.RawLog` (source columns, file units).
+
+    Each column except the time becomes one raw source channel named as in
+    the header (or ``csv.columns`` / ``column_<i>`` for headerless files),
+    with the samples at the rows where its field is not empty, the time in
+    seconds and the unit from the header (None if the header gives none; the
+    rig config supplies it then).
+    """
+    table = parse_csv(path, config)
+    return _raw_log(table)
+
+
+def _raw_log(table: CsvTable):
+    from pipeline.ingest.raw import RawLog
+
+    channels = {c.name: (c.time_s, c.values, c.unit) for c in table.columns}
+    metadata = dict(table.metadata)
+    metadata.update(
+        source_format="csv",
+        csv_delimiter=table.delimiter,
+        csv_decimal=table.decimal,
+        csv_header=table.header,
+        csv_time_column=table.time_name,
+        csv_time_unit=table.time_unit,
+    )
+    span = (float(table.time_s[0]), float(table.time_s[-1]))
+    return RawLog(
+        path=table.path,
+        channels=channels,
+        metadata=metadata,
+        completeness=table.completeness,
+        warnings=list(table.warnings),
+        kept_ranges=[span],
+        gaps=[],
+    )
