@@ -12,7 +12,7 @@ File layout (every key optional unless marked)::
 
     format_version = 1                       # of this config layout
     required = ["position", "pressure_a"]    # canonical channels that must be present
-    ignore = ["/diagnostics", "temp_C"]      # sources deliberately not mapped
+    ignore = ["/diagnostics", "temp_C"]      # sources deliberately not mapped (a topic covers its fields)
     atmospheric_pressure = "101.325 kPa"     # for gauge pressures (default: standard atmosphere)
     native_names = true                      # sources named like canonical channels map to them
 
@@ -35,7 +35,7 @@ File layout (every key optional unless marked)::
     source = "pot"                           # CSV column name, or MCAP topic
     column = 1                               # CSV alternative to source: 0-based column index
     topic = "/rig/state"                     # MCAP alternative to source ...
-    field = "x"                              # ... with the message field (dotted path for nesting)
+    field = "x"                              # ... with the message field (source "/rig/state/x")
     unit = "V"                               # unit of the values in the file (required if the file has none)
     gauge = true                             # the (calibrated) values are gauge pressures
     calibration = { gain = "25.4 mm/V", offset = "-12.7 mm" }   # value = gain * raw + offset
@@ -78,6 +78,7 @@ __all__ = [
     "example_config_path",
     "load_config",
     "parse_config",
+    "same_unit",
 ]
 
 #: Version of the config layout this module reads.
@@ -182,11 +183,13 @@ class RigConfig:
         return None
 
     def ignores(self, source: str) -> bool:
-        """True if ``source`` (a column, a topic or ``topic.field``) is listed under ``ignore``."""
+        """True if ``source`` (a column, a topic or ``topic/field``) is listed under ``ignore``.
+
+        An MCAP topic in the list covers every field of its messages
+        (``"/diagnostics"`` ignores ``"/diagnostics/cpu_load"``)."""
         if source in self.ignore:
             return True
-        # "/topic" in ignore covers every field of that topic
-        return any(source.startswith(item + ".") or source.startswith(item + "/") for item in self.ignore)
+        return any(item.startswith("/") and source.startswith(item.rstrip("/") + "/") for item in self.ignore)
 
 
 # --------------------------------------------------------------------- parsing
@@ -479,6 +482,28 @@ def load_config(path: str | os.PathLike[str] | RigConfig | None) -> RigConfig | 
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(target, f"rig config is not valid TOML ({exc})") from exc
     return parse_config(document, target)
+
+
+def same_unit(a: str, b: str) -> bool:
+    """True if two unit strings mean the same thing (``"ms"`` and ``"millisecond"``;
+    ``"psig"`` and ``"psi gauge"``); unparsable strings compare as text."""
+    try:
+        pa, pb = parse_unit(a), parse_unit(b)
+    except UnitError:
+        return a.strip() == b.strip()
+    if pa.gauge != pb.gauge or pa.si_unit != pb.si_unit:
+        return False
+    # Same scale and same zero (degC vs K differ in the zero).
+    return math.isclose(_plain(1.0, pa), _plain(1.0, pb), rel_tol=1e-12) and math.isclose(
+        _plain(0.0, pa), _plain(0.0, pb), rel_tol=1e-12, abs_tol=1e-9
+    )
+
+
+def _plain(value: float, parsed: Any) -> float:
+    """``value`` in the parsed unit to SI, without any gauge shift."""
+    from pipeline.units import ureg
+
+    return float(ureg.Quantity(value, parsed.unit).to(parsed.si_unit).magnitude)
 
 
 def example_config_path(name: str) -> Path:

@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import UnitError
-from pipeline.ingest.config import RigConfig, load_config
+from pipeline.ingest.config import RigConfig, load_config, same_unit
 from pipeline.ingest.errors import (
     ChannelUnitError,
     ConfigError,
@@ -64,6 +64,8 @@ from pipeline.ingest.errors import (
     NotALogError,
     TimestampError,
 )
+from pipeline.ingest.raw import RawChannel, RawLog
+from pipeline.logformat.layout import CSV_FORMAT_NAME
 from pipeline.units import parse_unit, to_si
 
 __all__ = ["CsvColumn", "CsvTable", "parse_csv", "read_csv"]
@@ -392,7 +394,7 @@ def _resolve_time(
                 )
     header_unit = units[index]
     config_unit = config.time.unit if config is not None else None
-    if header_unit is not None and config_unit is not None and not _same_unit(header_unit, config_unit):
+    if header_unit is not None and config_unit is not None and not same_unit(header_unit, config_unit):
         raise ChannelUnitError(
             path, f"time column {names[index]!r}: header says [{header_unit}], rig config time.unit says {config_unit!r}"
         )
@@ -411,16 +413,6 @@ def _is_time_unit(unit: str) -> bool:
         return parse_unit(unit).si_unit == "s"
     except UnitError:
         return False
-
-
-def _same_unit(a: str, b: str) -> bool:
-    try:
-        pa, pb = parse_unit(a), parse_unit(b)
-    except UnitError:
-        return a.strip() == b.strip()
-    if pa.gauge != pb.gauge or pa.si_unit != pb.si_unit:
-        return False
-    return math.isclose(float(to_si(1.0, a, gauge=False)), float(to_si(1.0, b, gauge=False)), rel_tol=1e-12)
 
 
 def parse_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLike[str] | None = None) -> CsvTable:
@@ -526,7 +518,14 @@ def parse_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLik
             columns.append(CsvColumn(name, units[j], time_s, values[j], j))
         else:
             columns.append(CsvColumn(name, units[j], time_s[mask], values[j][mask], j))
-    metadata["csv_columns"] = [n for n in names if n != _TRAILING]
+    metadata["csv"] = {
+        "delimiter": delimiter,
+        "decimal": decimal,
+        "header": header,
+        "columns": [n for n in names if n != _TRAILING],
+        "time_column": names[time_index],
+        "time_unit": time_unit,
+    }
     return CsvTable(
         path, columns, time_s, names[time_index], time_unit, delimiter, decimal, header, metadata, warnings, completeness
     )
@@ -561,32 +560,26 @@ def _check_time(
             )
 
 
-def read_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLike[str] | None = None):
+def read_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLike[str] | None = None) -> RawLog:
     """Read a CSV log into a :class:`~pipeline.ingest.raw.RawLog` (source columns, file units).
 
     Each column except the time becomes one raw source channel named as in
     the header (or ``csv.columns`` / ``column_<i>`` for headerless files),
     with the samples at the rows where its field is not empty, the time in
-    seconds and the unit from the header (None if the header gives none; the
-    rig config supplies it then).
+    seconds as written in the file (``time_origin_ns = 0``: no shift) and the
+    unit from the header (None if the header gives none; the rig config
+    supplies it then).  ``metadata["csv"]`` records the layout found
+    (delimiter, decimal mark, header, column names, time column and unit).
     """
     table = parse_csv(path, config)
     return _raw_log(table)
 
 
-def _raw_log(table: CsvTable):
-    from pipeline.ingest.raw import RawLog
-
-    channels = {c.name: (c.time_s, c.values, c.unit) for c in table.columns}
+def _raw_log(table: CsvTable) -> RawLog:
+    # Columns without empty fields share the one time array object (RawChannel contract).
+    channels = {c.name: RawChannel(c.time_s, c.values, c.unit) for c in table.columns}
     metadata = dict(table.metadata)
-    metadata.update(
-        source_format="csv",
-        csv_delimiter=table.delimiter,
-        csv_decimal=table.decimal,
-        csv_header=table.header,
-        csv_time_column=table.time_name,
-        csv_time_unit=table.time_unit,
-    )
+    native = metadata.get("file_format") == CSV_FORMAT_NAME
     span = (float(table.time_s[0]), float(table.time_s[-1]))
     return RawLog(
         path=table.path,
@@ -594,6 +587,9 @@ def _raw_log(table: CsvTable):
         metadata=metadata,
         completeness=table.completeness,
         warnings=list(table.warnings),
-        kept_ranges=[span],
+        kept=[span],
         gaps=[],
+        time_origin_ns=0,
+        native=native,
+        format="csv",
     )

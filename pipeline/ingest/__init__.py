@@ -1,0 +1,171 @@
+"""Ingest: any rig log (MCAP or CSV, our layout or a lab's with a rig config) -> one canonical Log.
+
+``read_log(path, config=None, required=()) -> Log`` is the entry point every
+later stage uses.  It recognises the file by its bytes (MCAP magic) or its
+extension (``.mcap``; ``.csv``, ``.txt``, ``.tsv``), reads it into raw source
+channels (:mod:`~pipeline.ingest.mcap_reader`, :mod:`~pipeline.ingest.csv_reader`),
+maps and converts them to canonical channels in SI units on one time axis
+(:mod:`~pipeline.ingest.canonical`), checks them (:mod:`~pipeline.ingest.validate`)
+and records the file's SHA-256.  The input file is only ever opened for reading.
+
+Every documented failure is an :class:`~pipeline.ingest.errors.IngestError`
+(a :class:`~pipeline.errors.BadInputError`, exit code 2) naming the file and,
+where it applies, the channel and the time or line.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from pipeline.ingest.errors import (
+    ChannelUnitError,
+    ConfigError,
+    CsvFormatError,
+    DecodeError,
+    FileEmptyError,
+    IngestError,
+    MagicError,
+    MissingChannelError,
+    NoMessagesError,
+    NonFiniteValueError,
+    NotALogError,
+    TimestampError,
+    UnknownTopicError,
+)
+
+if TYPE_CHECKING:
+    from pipeline.ingest.config import RigConfig
+    from pipeline.log import Log
+
+__all__ = [
+    "CSV_SUFFIXES",
+    "MCAP_MAGIC",
+    "ChannelUnitError",
+    "ConfigError",
+    "CsvFormatError",
+    "DecodeError",
+    "FileEmptyError",
+    "IngestError",
+    "MagicError",
+    "MissingChannelError",
+    "NoMessagesError",
+    "NonFiniteValueError",
+    "NotALogError",
+    "TimestampError",
+    "UnknownTopicError",
+    "detect_format",
+    "read_log",
+    "read_raw",
+]
+
+#: First bytes of every MCAP file (``\x89MCAP0\r\n``, MCAP spec: magic).
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: Extensions read as CSV (delimiter sniffed: comma, semicolon or tab).
+CSV_SUFFIXES = (".csv", ".txt", ".tsv")
+
+
+def detect_format(path: str | os.PathLike[str]) -> str:
+    """``"mcap"`` or ``"csv"``, from the magic bytes, then the extension.
+
+    A file starting with the MCAP magic is MCAP whatever its name; a ``.mcap``
+    file without it is still handed to the MCAP reader (which reports the bad
+    magic as :class:`MagicError`, or salvages what it can).
+
+    Raises:
+        NotALogError: missing file, a folder, or an unknown extension without MCAP magic.
+        FileEmptyError: the file has no bytes.
+    """
+    target = Path(path)
+    try:
+        if target.is_dir():
+            raise NotALogError(target, "is a folder, not a log file")
+        size = target.stat().st_size
+        with open(target, "rb") as stream:
+            head = stream.read(len(MCAP_MAGIC))
+    except FileNotFoundError as exc:
+        raise NotALogError(target, "no such file") from exc
+    except PermissionError as exc:
+        raise NotALogError(target, "cannot be read (permission denied)") from exc
+    except OSError as exc:
+        raise NotALogError(target, f"cannot be read ({exc.strerror or exc})") from exc
+    if size == 0:
+        raise FileEmptyError(target, "file is empty (0 bytes)")
+    if head == MCAP_MAGIC:
+        return "mcap"
+    suffix = target.suffix.lower()
+    if suffix == ".mcap":
+        return "mcap"
+    if suffix in CSV_SUFFIXES:
+        return "csv"
+    raise NotALogError(
+        target,
+        f"not an MCAP file (no MCAP magic) and extension {suffix or '(none)'!r} is not one of "
+        f".mcap, {', '.join(CSV_SUFFIXES)}",
+    )
+
+
+def read_raw(path: str | os.PathLike[str], config: "RigConfig | str | os.PathLike[str] | None" = None):
+    """The raw source channels of a log file (before mapping to canonical channels)."""
+    from pipeline.ingest.config import load_config
+
+    return _read_raw(Path(path), load_config(config), detect_format(path))
+
+
+def _read_raw(path: Path, rig_config: "RigConfig | None", kind: str):
+    if kind == "mcap":
+        from pipeline.ingest.mcap_reader import read_mcap
+
+        return read_mcap(path, mapping=rig_config)
+    from pipeline.ingest.csv_reader import read_csv
+
+    return read_csv(path, rig_config)
+
+
+def read_log(
+    path: str | os.PathLike[str],
+    config: "RigConfig | str | os.PathLike[str] | None" = None,
+    required: Iterable[str] = (),
+    *,
+    stage: str = "ingest",
+) -> "Log":
+    """Read any supported log file into the canonical :class:`~pipeline.log.Log`.
+
+    Args:
+        path: ``.mcap`` (or any file with the MCAP magic), ``.csv``, ``.txt``, ``.tsv``.
+        config: rig config (TOML path, an example name such as
+            ``"lab_daq_semicolon"``, or a parsed :class:`RigConfig`); None for
+            our native layout.
+        required: canonical channels the caller needs
+            (:class:`MissingChannelError` naming ``stage`` if absent).
+        stage: the caller's name in that error.
+
+    Returns:
+        The canonical log: DataFrame on float seconds (the union of the
+        channels' timestamps, NaN where a channel has no sample), SI units,
+        metadata with ``source_file``, ``sha256`` (of the bytes read),
+        per-channel rates and gaps; ``completeness`` and ``warnings`` from
+        the reader (salvaged MCAP: ``truncated``/``corrupt`` with the kept and
+        lost time ranges).
+
+    Raises:
+        IngestError subclasses (see :mod:`pipeline.ingest.errors`).
+    """
+    from pipeline.ingest.canonical import to_canonical
+    from pipeline.ingest.config import load_config
+    from pipeline.ingest.validate import require
+    from pipeline.logformat.atomic import file_sha256
+
+    target = Path(path)
+    rig_config = load_config(config)
+    kind = detect_format(target)
+    digest = file_sha256(target)
+    raw = _read_raw(target, rig_config, kind)
+    log = to_canonical(raw, rig_config, source=target, sha256=digest)
+    log.metadata.setdefault("source_format", kind)
+    wanted = list(required)
+    if wanted:
+        require(log, wanted, stage=stage, path=target)
+    return log
