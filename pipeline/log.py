@@ -9,7 +9,11 @@ Channel groups (the prefix before ``/``):
 
 - no prefix: what the rig's data logger records (sensors, commands, references);
 - ``truth/``: emulator-only ground truth, never mixed with sensor channels;
-- ``estimate/``: what the on-board observer computed while the rig ran.
+- ``estimate/``: what the on-board observer computed while the rig ran;
+- ``condition/``: signals the condition stage derived (zero-lag and analog-emulated
+  velocity and acceleration from position);
+- ``observer/<name>/``: estimates of the offline observers (audit stage);
+- ``replay/``: predictions of the plant model driven by the logged inputs.
 """
 
 from __future__ import annotations
@@ -30,9 +34,9 @@ class Channel:
 
     @property
     def group(self) -> str:
-        """``sensor``, ``truth`` or ``estimate``."""
+        """``sensor``, ``truth``, ``estimate``, ``condition``, ``observer`` or ``replay``."""
         prefix = self.name.split("/", 1)[0] if "/" in self.name else ""
-        return {"truth": "truth", "estimate": "estimate"}.get(prefix, "sensor")
+        return prefix if prefix in _GROUPS else "sensor"
 
 
 def _registry(*rows: tuple[str, str, str]) -> dict[str, Channel]:
@@ -77,8 +81,29 @@ _ESTIMATE = (
     ("estimate/pressure_b", "Pa", "on-board observer estimate of chamber B pressure"),
 )
 
+_CONDITION = (
+    ("condition/velocity", "m/s", "zero-lag estimate of piston velocity from position (offline)"),
+    ("condition/acceleration", "m/s**2", "zero-lag estimate of piston acceleration from position (offline)"),
+    ("condition/velocity_analog", "m/s", "the rig's 50 Hz analog differentiator emulated on the logged position"),
+    ("condition/acceleration_analog", "m/s**2", "the rig's two 50 Hz analog differentiators emulated on the logged position"),
+)
+_OBSERVER = tuple(
+    (f"observer/{obs}/pressure_{ch}", "Pa", f"offline {text} estimate of chamber {ch.upper()} pressure")
+    for obs, text in (("energy", "energy-based Lyapunov observer"), ("force_error", "force-error observer"),
+                      ("ukf", "unscented Kalman filter"))
+    for ch in ("a", "b")
+)
+_REPLAY = (
+    ("replay/pressure_a", "Pa", "chamber A pressure predicted by the plant model driven by the logged inputs"),
+    ("replay/pressure_b", "Pa", "chamber B pressure predicted by the plant model driven by the logged inputs"),
+    ("replay/pressure_vessel", "Pa", "fixed-vessel pressure predicted by the plant model"),
+    ("replay/pressure_reservoir", "Pa", "reservoir pressure predicted by the plant model"),
+    ("replay/mass_flow_inlet", "kg/s", "inlet mass flow predicted by eq. (4)/(7)"),
+)
+_GROUPS = ("truth", "estimate", "condition", "observer", "replay")
+
 #: Every canonical channel by name.
-CHANNELS: dict[str, Channel] = _registry(*_MEASURED, *_TRUTH, *_ESTIMATE)
+CHANNELS: dict[str, Channel] = _registry(*_MEASURED, *_TRUTH, *_ESTIMATE, *_CONDITION, *_OBSERVER, *_REPLAY)
 
 
 @dataclass
