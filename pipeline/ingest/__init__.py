@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -118,7 +119,7 @@ def _read_raw(path: Path, rig_config: "RigConfig | None", kind: str):
     if kind == "mcap":
         from pipeline.ingest.mcap_reader import read_mcap
 
-        return read_mcap(path, mapping=rig_config)
+        return read_mcap(path, mapping=rig_config.mcap if rig_config is not None else None)
     from pipeline.ingest.csv_reader import read_csv
 
     return read_csv(path, rig_config)
@@ -161,8 +162,11 @@ def read_log(
     target = Path(path)
     rig_config = load_config(config)
     kind = detect_format(target)
-    digest = file_sha256(target)
-    raw = _read_raw(target, rig_config, kind)
+    # Hash while the reader parses (hashlib and the bulk decoders release the GIL).
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        digest_future = pool.submit(file_sha256, target)
+        raw = _read_raw(target, rig_config, kind)
+        digest = digest_future.result()
     log = to_canonical(raw, rig_config, source=target, sha256=digest)
     log.metadata.setdefault("source_format", kind)
     wanted = list(required)

@@ -308,13 +308,17 @@ def to_canonical(
 
     si_values: list[np.ndarray] = []
     channel_info: dict[str, dict[str, Any]] = {}
+    timings: dict[int, validate.ChannelTiming] = {}  # channels sharing a time array: checked once
     for m in mapped:
+        key = id(m.time)
         m.time = np.asarray(m.time, dtype=float)
-        validate.check_timestamps(m.time, m.channel, path, source=m.source)
+        if key not in timings:
+            validate.check_timestamps(m.time, m.channel, path, source=m.source)
+            timings[key] = validate.channel_timing(m.time)
+        timing = timings[key]
         validate.check_finite(m.time, m.values, m.channel, path, source=m.source)
         values, _, info = _convert(m, path)
         si_values.append(values)
-        timing = validate.channel_timing(m.time)
         info.update(timing.as_dict())
         channel_info[m.channel] = info
         if timing.n_gaps:
@@ -326,15 +330,19 @@ def to_canonical(
         warnings.append(rate_note)
 
     grid, rows = union_time_axis([m.time for m in mapped])
-    columns: dict[str, np.ndarray] = {}
-    for m, values, row in zip(mapped, si_values, rows):
+    # One (channels, time) block, filled in place and handed to pandas without a
+    # copy: the frame is the only full-size copy besides the raw arrays.
+    block = np.empty((len(mapped), grid.size))
+    for j, (values, row) in enumerate(zip(si_values, rows)):
         if row is None:
-            columns[m.channel] = values
+            block[j] = values
         else:
-            column = np.full(grid.size, np.nan)
-            column[row] = values
-            columns[m.channel] = column
-    frame = pd.DataFrame(columns, index=pd.Index(grid, name="time"), copy=False)
+            block[j].fill(np.nan)
+            block[j, row] = values
+        si_values[j] = None  # type: ignore[call-overload]
+    frame = pd.DataFrame(
+        block.T, index=pd.Index(grid, name="time"), columns=[m.channel for m in mapped], copy=False
+    )
 
     raw_warnings = list(getattr(raw, "warnings", []) or [])
     all_warnings = raw_warnings + warnings

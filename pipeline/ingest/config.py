@@ -27,9 +27,13 @@ File layout (every key optional unless marked)::
     header = false                           # the file has no header line (default: detected)
     columns = ["t", "pot", "pa", "pb"]       # names of the columns, in order (headerless files)
 
-    [time]
-    source = "t"                             # time column (CSV: name, or "column = 0"); MCAP: "log_time"
-    unit = "ms"                              # unit of the time values (overrides none in the file)
+    [time]                                   # CSV files only
+    source = "t"                             # time column by name (or column = 0)
+    unit = "ms"                              # unit of the time values (if the header gives none)
+
+    [mcap.topics."/daq"]                     # MCAP files only: how to decode a topic, see
+    time_field = "stamp_us"                  #   pipeline.ingest.mcap_mapping (default: detected;
+    time_unit = "us"                         #   message log_time is the time axis)
 
     [channels.position]                      # one table per canonical channel (name from CHANNELS)
     source = "pot"                           # CSV column name, or MCAP topic
@@ -64,6 +68,7 @@ from typing import Any
 
 from pipeline.errors import UnitError
 from pipeline.ingest.errors import ConfigError
+from pipeline.ingest.mcap_mapping import McapMapping
 from pipeline.log import CHANNELS
 from pipeline.units import STANDARD_ATMOSPHERE, parse_unit, to_si
 
@@ -174,6 +179,7 @@ class RigConfig:
     ignore: tuple[str, ...] = ()
     atmospheric_pressure: float = STANDARD_ATMOSPHERE
     native_names: bool = True
+    mcap: McapMapping | None = None
 
     def spec_for_source(self, source: str, field_name: str | None = None) -> ChannelSpec | None:
         """The channel spec reading ``source`` (and ``field_name``), if any."""
@@ -197,7 +203,7 @@ class RigConfig:
 _NUMBER = re.compile(r"^\s*(?P<num>[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)\s*(?P<unit>.*?)\s*$")
 
 _TOP_KEYS = {"format_version", "required", "ignore", "atmospheric_pressure", "native_names",
-             "rig", "csv", "time", "channels"}
+             "rig", "csv", "time", "channels", "mcap"}
 _CHANNEL_KEYS = {"source", "column", "topic", "field", "unit", "gauge", "calibration", "atmospheric_pressure"}
 _CSV_KEYS = {"delimiter", "decimal", "header", "columns"}
 _TIME_KEYS = {"source", "column", "unit"}
@@ -452,7 +458,15 @@ def parse_config(document: Mapping[str, Any], path: str | os.PathLike[str] | Non
         if name not in CHANNELS:
             raise r.error(f"required[{i}]", f"{name!r} is not a canonical channel")
     ignore = r.strings(doc.get("ignore", []), "ignore")
-    return RigConfig(where, channels, time, csv, metadata, tuple(required), ignore, atmosphere, native_names)
+    mcap = None
+    if "mcap" in doc:
+        try:
+            mcap = McapMapping.from_dict(r.table(doc["mcap"], "mcap"))
+        except ConfigError as exc:
+            raise r.error("mcap", str(exc)) from exc
+        except (TypeError, ValueError) as exc:
+            raise r.error("mcap", f"bad value ({exc})") from exc
+    return RigConfig(where, channels, time, csv, metadata, tuple(required), ignore, atmosphere, native_names, mcap)
 
 
 def load_config(path: str | os.PathLike[str] | RigConfig | None) -> RigConfig | None:

@@ -33,8 +33,8 @@ editor shows it) and the column; decreasing or repeated time ->
 :class:`TimestampError` naming the line and the times; not text ->
 :class:`NotALogError`.
 
-Speed: the bulk parse is ``pyarrow.csv`` (multi-threaded, from a memory map
-starting after the comment lines).  If it refuses the data, a strict
+Speed: the bulk parse is ``pyarrow.csv`` (multi-threaded, from the byte
+after the comment lines).  If it refuses the data, a strict
 line-by-line parse either finds the offending line (and raises) or, when
 pyarrow was only stricter than our rules, produces the table itself.
 """
@@ -339,18 +339,22 @@ def _arrow_parse(
         decimal_point=decimal,
     )
     try:
-        with pa.memory_map(str(path), "r") as source:
+        # A plain file stream, not a memory map: mapped file pages would count
+        # as the reader's memory (RSS) although they are only page cache.
+        with pa.OSFile(str(path), "r") as source:
             source.seek(offset)
             table = pacsv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
     except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError, UnicodeDecodeError):
         return None
+    arrow_columns = table.columns
+    del table
     values: list[np.ndarray] = []
     present: list[np.ndarray | None] = []
-    for j in range(table.num_columns):
-        column = table.column(j)
-        data = column.to_numpy()  # nulls -> NaN for float columns
-        values.append(np.ascontiguousarray(data, dtype=float))
-        present.append(None if column.null_count == 0 else ~np.asarray(column.is_null().to_numpy(zero_copy_only=False)))
+    for j, column in enumerate(arrow_columns):
+        arrow_columns[j] = None  # free each Arrow column once converted (peak memory)
+        values.append(np.ascontiguousarray(column.to_numpy(), dtype=float))  # nulls -> NaN
+        present.append(None if column.null_count == 0 else ~np.asarray(column.is_null().to_numpy()))
+        del column
     return values, present
 
 
