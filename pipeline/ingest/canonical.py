@@ -115,10 +115,14 @@ def _field_keys(topic: str, field_name: str, raw: Any) -> list[str]:
 
 
 def _whole_message(raw: Any, key: str) -> bool:
-    """True unless the source is one field of a multi-field message (those need a config:
-    ``/state`` + field ``position`` is named ``/state/position``, not a native topic)."""
+    """True unless the source is one field of a multi-field message.
+
+    Those need a config: field ``position`` of topic ``/state`` is the source
+    ``/state/position``, which must not pass for a native topic.  A topic
+    whose messages carry one value (``{"value": x}``) is named by the topic.
+    """
     info = (getattr(raw, "sources", None) or {}).get(key)
-    return info is None or info.field is None
+    return info is None or info.topic == key
 
 
 def _map_sources(raw: Any, config: RigConfig | None, path: Path | None) -> tuple[list[_Mapped], list[str], list[str], list[str]]:
