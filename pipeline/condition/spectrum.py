@@ -1,0 +1,145 @@
+"""What the data say about themselves: the noise floor and the signal's spectrum.
+
+The derivative estimators are tuned from one periodogram of the position
+(no knowledge of the true signal).  The model: position = band-limited signal +
+white noise (potentiometer noise plus ADC quantisation, Ch. III sec. 5 and the
+sensor model of :mod:`pipeline.emulate.sensors`).
+
+- Periodogram: the segment minus its least-squares line, times a Hann window,
+  ``P_k = |FFT(w y)_k|^2 / sum(w^2)``.  Then ``E[P_k]`` is the power per bin in
+  the units where the variance of the samples is ``(1/N) sum_k P_k`` (so white
+  noise of variance s^2 has ``E[P_k] = s^2``).  The Hann taper matters: a
+  rectangular window leaks a 15 mm, 0.5 Hz sine above a 0.05 mm noise floor at
+  every frequency; Hann leakage falls as 1/k^6 and is under the floor within
+  about 20 bins.
+- Noise floor ``N0``: median of ``P_k`` over the upper half of the band
+  (f >= fs/4) divided by ln 2 (a periodogram bin of white noise is exponential,
+  median = ln 2 times the mean).  Robust to signal in up to half of those bins.
+  If the logged position was anti-alias filtered below fs/4 the floor is
+  under-estimated (the tuning then smooths less than it should).
+- Signal bins: ``P_k > c N0`` with ``c = ln(M) + 7`` (M bins): a bin of pure
+  noise exceeds it with probability exp(-c), so the expected number of false
+  signal bins is ``exp(-7) = 1e-3`` per spectrum.  The level is strict because
+  one false bin at a few hundred Hz, weighted by f^4 in the acceleration's
+  error, wrecks the tuning (with ``ln(M) + 2`` it did so for 4 of 48 noise
+  draws of the benchmark signals; with ``+ 7`` for none, and the square wave,
+  whose weak harmonics it drops, lost nothing).  Their power ``P_k - N0``
+  estimates the signal's.  Signal below ``c N0`` per bin is ignored; the
+  Wiener filter would pass little of it anyway (it passes a bin in
+  proportion to S/(S + N0)).
+
+The same spectrum gives an estimate of the mean-square error of any linear,
+shift-invariant derivative estimator with frequency response ``G`` (risk):
+``(2/N) sum_signal |G_k - (i w_k)^d|^2 S_k + N0 * noise_gain``, where
+``noise_gain`` is the sum of the squared impulse response (the white-noise
+power gain).  The tuners minimise it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.condition.errors import SamplingError
+
+#: Fewest samples a segment needs for its own periodogram; shorter segments
+#: borrow the tuning of the longest segment of the same channel.
+MIN_TUNING_SAMPLES = 256
+
+#: The noise floor is taken from frequencies at or above this fraction of the sample rate.
+NOISE_BAND_START = 0.25
+
+#: Added to ln(M) in the signal-bin threshold (expected false signal bins per spectrum: exp(-7)).
+THRESHOLD_MARGIN = 7.0
+
+
+@dataclass(frozen=True)
+class PositionSpectrum:
+    """The periodogram of one segment, its white-noise floor and its signal bins.
+
+    Attributes:
+        sample_time: [s].
+        n_samples: length of the segment.
+        bins: index of each signal bin in ``numpy.fft.rfftfreq(n_samples, sample_time)``.
+        frequency: frequency of each signal bin [Hz].
+        signal_power: estimated signal power ``P_k - N0`` of each signal bin
+            (units of the position squared, per bin as in the module docstring).
+        noise_power: white-noise floor ``N0`` = noise variance per sample.
+        threshold: ``c`` of the signal-bin test ``P_k > c N0``.
+    """
+
+    sample_time: float
+    n_samples: int
+    bins: np.ndarray
+    frequency: np.ndarray
+    signal_power: np.ndarray
+    noise_power: float
+    threshold: float
+
+    @property
+    def noise_std(self) -> float:
+        """White-noise RMS of the position estimated from the data [position unit]."""
+        return math.sqrt(self.noise_power)
+
+    @property
+    def bandwidth_hz(self) -> float:
+        """Highest frequency with signal above the threshold [Hz] (0 if none)."""
+        return float(self.frequency.max()) if self.frequency.size else 0.0
+
+    def bias_power(self, error_response: np.ndarray) -> np.ndarray:
+        """``(2/N) sum_k |E_k|^2 S_k`` for error responses ``E`` (last axis = signal bins)."""
+        return (2.0 / self.n_samples) * np.sum(np.abs(error_response) ** 2 * self.signal_power, axis=-1)
+
+
+def surrogate(spectrum: PositionSpectrum, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A random signal with the estimated spectrum and its exact velocity and acceleration.
+
+    Random phases at the signal bins, amplitude ``sqrt(4 S_k / N)`` (so its
+    variance is ``(2/N) sum S_k``), synthesised by inverse FFT: periodic over the
+    segment, so the segment's ends are not special for the signal itself, only
+    for an estimator that sees the segment alone.  Used by the "auto" choice
+    to compare estimators end effects included (add white noise of variance
+    ``noise_power`` to it first).
+    """
+    n = spectrum.n_samples
+    coef = np.zeros(n // 2 + 1, dtype=complex)
+    phase = rng.uniform(0.0, 2.0 * np.pi, spectrum.bins.size)
+    # irfft(c)[j] = (1/n) sum c_k e^{i 2 pi k j / n} (+ conj): a cosine of amplitude A needs c_k = n A / 2.
+    coef[spectrum.bins] = 0.5 * n * np.sqrt(4.0 * spectrum.signal_power / n) * np.exp(1j * phase)
+    w = 2j * np.pi * np.fft.rfftfreq(n, spectrum.sample_time)
+    return (np.fft.irfft(coef, n), np.fft.irfft(coef * w, n), np.fft.irfft(coef * w * w, n))
+
+
+def position_spectrum(position: np.ndarray, sample_time: float) -> PositionSpectrum:
+    """Periodogram, noise floor and signal bins of a uniformly sampled, finite segment."""
+    y = np.asarray(position, dtype=float)
+    n = y.size
+    if n < 8:
+        raise SamplingError(f"a spectrum needs at least 8 samples, got {n}")
+    if not np.all(np.isfinite(y)):
+        raise SamplingError("position_spectrum: the segment has non-finite samples (split at gaps first)")
+    k = np.arange(n, dtype=float)
+    kc = k - 0.5 * (n - 1)
+    slope = float(np.dot(kc, y) / np.dot(kc, kc))
+    detrended = y - y.mean() - slope * kc
+    window = np.hanning(n)
+    power = np.abs(np.fft.rfft(detrended * window)) ** 2 / float(np.dot(window, window))
+    freq = np.fft.rfftfreq(n, sample_time)
+    upper = freq >= NOISE_BAND_START / sample_time
+    n0 = float(np.median(power[upper])) / math.log(2.0)
+    # Exactly noise-free (or constant) data: keep a floor far below the signal so the tuning stays defined.
+    n0 = max(n0, 1e-24 * float(np.mean(detrended**2)) + 1e-300)
+    threshold = math.log(power.size) + THRESHOLD_MARGIN
+    sig = np.flatnonzero(power > threshold * n0)
+    sig = sig[sig > 0]  # the DC bin carries the trend, which every estimator here passes exactly
+    return PositionSpectrum(
+        sample_time=float(sample_time),
+        n_samples=n,
+        bins=sig,
+        frequency=freq[sig],
+        signal_power=power[sig] - n0,
+        noise_power=n0,
+        threshold=threshold,
+    )
