@@ -66,6 +66,8 @@ __all__ = [
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 #: Extensions read as CSV (delimiter sniffed: comma, semicolon or tab).
 CSV_SUFFIXES = (".csv", ".txt", ".tsv")
+# Smaller files are hashed before reading: a thread costs more than it saves.
+_HASH_IN_THREAD_BYTES = 4 << 20
 
 
 def detect_format(path: str | os.PathLike[str]) -> str:
@@ -162,11 +164,15 @@ def read_log(
     target = Path(path)
     rig_config = load_config(config)
     kind = detect_format(target)
-    # Hash while the reader parses (hashlib and the bulk decoders release the GIL).
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        digest_future = pool.submit(file_sha256, target)
+    if target.stat().st_size < _HASH_IN_THREAD_BYTES:
+        digest = file_sha256(target)
         raw = _read_raw(target, rig_config, kind)
-        digest = digest_future.result()
+    else:
+        # Hash while the reader parses (hashlib and the bulk decoders release the GIL).
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            digest_future = pool.submit(file_sha256, target)
+            raw = _read_raw(target, rig_config, kind)
+            digest = digest_future.result()
     log = to_canonical(raw, rig_config, source=target, sha256=digest)
     log.metadata.setdefault("source_format", kind)
     wanted = list(required)

@@ -222,7 +222,10 @@ def _sniff_delimiter(lines: list[str]) -> str:
 def _split(line: str, delimiter: str) -> list[str]:
     if '"' not in line:
         return line.split(delimiter)
-    return next(csv.reader([line], delimiter=delimiter), [])
+    try:
+        return next(csv.reader([line], delimiter=delimiter), [])
+    except csv.Error:  # e.g. a bare carriage return: the parser will name the line
+        return line.split(delimiter)
 
 
 def _is_number(text: str, decimal: str) -> bool:

@@ -226,6 +226,8 @@ def validate_log(log: Log, path: str | os.PathLike[str] | None = None) -> None:
         raise MissingChannelError(where, f"columns {unknown} are not canonical channels")
     check_timestamps(log.time, "time", where)
     time = log.time
+    if not log.data.shape[1] or not np.isinf(log.data.to_numpy(dtype=float)).any():
+        return
     for name in log.data.columns:
         values = log.channel(name)
         inf = np.isinf(values)
