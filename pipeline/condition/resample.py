@@ -176,10 +176,17 @@ def _resample_channel(t: np.ndarray, x: np.ndarray, grid: np.ndarray, method: st
         g = np.clip(grid[lo:hi], ts[0], ts[-1])  # round-off at the piece's ends
         if ts.size == 1:
             out[lo:hi] = xs[0]
-        elif method == "pchip":
-            out[lo:hi] = PchipInterpolator(ts, xs, extrapolate=False)(g)
+            continue
+        if method == "pchip":
+            values = PchipInterpolator(ts, xs, extrapolate=False)(g)
         else:
-            out[lo:hi] = _interpolate(method, ts, xs, g, tol)
+            values = _interpolate(method, ts, xs, g, tol)
+        # A grid instant on a sample (within round-off) gets that sample exactly.
+        j = np.clip(np.searchsorted(ts, g), 1, ts.size - 1)
+        j = np.where(np.abs(ts[j - 1] - g) <= np.abs(ts[j] - g), j - 1, j)
+        on = np.abs(ts[j] - g) <= tol
+        values[on] = xs[j[on]]
+        out[lo:hi] = values
     for a, b in lost:
         out[(grid > a + tol) & (grid < b - tol)] = np.nan
     return out, gaps
@@ -225,7 +232,7 @@ def resample(log: Log, rate: float | None = None, method: str = "linear", *,
     dt = 1.0 / rate
     t0, t_end = float(time[0]), float(time[-1])
     n = int(math.floor((t_end - t0) * rate + 1e-6)) + 1
-    grid = t0 + np.arange(n) * dt
+    grid = t0 + np.arange(n) / rate
     tol = TIME_TOLERANCE * max(dt, abs(t_end), abs(t0))
     lost_all = _metadata_gaps(log.metadata, t_end)
 

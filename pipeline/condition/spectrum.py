@@ -11,7 +11,14 @@ sensor model of :mod:`pipeline.emulate.sensors`).
   noise of variance s^2 has ``E[P_k] = s^2``).  The Hann taper matters: a
   rectangular window leaks a 15 mm, 0.5 Hz sine above a 0.05 mm noise floor at
   every frequency; Hann leakage falls as 1/k^6 and is under the floor within
-  about 20 bins.
+  about 20 bins.  The price: the taper hides the segment's ends, so motion
+  that sits within the first or last ~10% of a segment counts little in the
+  tuning.  Measured (benchmark signals, 6 noise draws): 10 s and 3 s records
+  meet the issue's figures; 1 s records do not when the motion is at the ends
+  (a 0.5 Hz square wave whose only edges are the record's first and last
+  75 ms: velocity 5.9x the figure; half a period of a 0.5 Hz sine: 2.7x).  A
+  Tukey(0.5) taper fixes the first and, by its leakage, breaks the 0.5 Hz
+  sine at 10 s (0.45x -> still within, but 3 s records go to 1.5x); Hann kept.
 - Noise floor ``N0``: median of ``P_k`` over the upper half of the band
   (f >= fs/4) divided by ln 2 (a periodogram bin of white noise is exponential,
   median = ln 2 times the mean).  Robust to signal in up to half of those bins.
