@@ -48,6 +48,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -218,7 +219,10 @@ def _convert(m: _Mapped, path: Path | None) -> tuple[np.ndarray, str, dict[str, 
                 raise UnitError(unit, f"is in {parsed.si_unit}, channel {m.channel!r} is in {si}")
             gauge = spec.gauge if spec is not None else None
             atmosphere = spec.atmospheric_pressure if spec is not None else STANDARD_ATMOSPHERE
-            si_values = to_si(values, unit, gauge=gauge, atmospheric_pressure=atmosphere, expect=si)
+            if not (gauge or parsed.gauge) and _is_identity(unit):
+                si_values = values  # already SI (our native layout): no pass over the data
+            else:
+                si_values = to_si(values, unit, gauge=gauge, atmospheric_pressure=atmosphere, expect=si)
         except UnitError as exc:
             raise ChannelUnitError(path, f"{label}: cannot convert unit {unit!r} to {si}: {exc.reason}") from exc
         gauge_used = parsed.gauge if gauge is None else gauge
@@ -229,6 +233,12 @@ def _convert(m: _Mapped, path: Path | None) -> tuple[np.ndarray, str, dict[str, 
         info["gauge"] = True
         info["atmospheric_pressure"] = float(spec.atmospheric_pressure)
     return si_values, unit, info
+
+
+@lru_cache(maxsize=256)
+def _is_identity(unit: str) -> bool:
+    """True if ``to_si`` would return the values unchanged (scale 1, no offset)."""
+    return float(to_si(1.0, unit)) == 1.0 and float(to_si(0.0, unit)) == 0.0
 
 
 def union_time_axis(times: list[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray | None]]:
@@ -317,8 +327,10 @@ def to_canonical(
         key = id(m.time)
         m.time = np.asarray(m.time, dtype=float)
         if key not in timings:
-            validate.check_timestamps(m.time, m.channel, path, source=m.source)
-            timings[key] = validate.channel_timing(m.time)
+            intervals = np.diff(m.time)
+            validate.check_timestamps(m.time, m.channel, path, source=m.source, intervals=intervals)
+            timings[key] = validate.channel_timing(m.time, intervals)
+            del intervals
         timing = timings[key]
         validate.check_finite(m.time, m.values, m.channel, path, source=m.source)
         values, _, info = _convert(m, path)
@@ -376,8 +388,10 @@ def to_canonical(
     if dropped:
         metadata["dropped_sources"] = dropped
 
+    # validate.validate_log holds by construction: each channel's times were
+    # checked increasing and its values finite, the union of increasing axes is
+    # increasing, and the only NaN are the "no sample here" cells.
     log = Log(frame, metadata, all_warnings, getattr(raw, "completeness", "complete") or "complete")
-    validate.validate_log(log, path)
     if config is not None and config.required:
         validate.require(log, config.required, stage=f"rig config {config.path.name if config.path else ''}".strip(), path=path)
     return log

@@ -68,7 +68,12 @@ def _label(channel: str, source: str | None) -> str:
 
 
 def check_timestamps(
-    time: np.ndarray, channel: str, path: str | os.PathLike[str] | None = None, *, source: str | None = None
+    time: np.ndarray,
+    channel: str,
+    path: str | os.PathLike[str] | None = None,
+    *,
+    source: str | None = None,
+    intervals: np.ndarray | None = None,
 ) -> None:
     """Timestamps must be finite and strictly increasing.
 
@@ -83,7 +88,9 @@ def check_timestamps(
         raise TimestampError(_where(path), f"{_label(channel, source)}: timestamp {t[k]!r} at sample {k} is not finite")
     if t.size < 2:
         return
-    step = np.diff(t)
+    step = np.diff(t) if intervals is None else intervals
+    if step.min() > 0.0:
+        return
     bad = np.flatnonzero(step <= 0.0)
     if bad.size:
         k = int(bad[0])
@@ -122,15 +129,22 @@ def check_finite(
     )
 
 
-def gap_threshold(intervals: np.ndarray) -> float:
+def _median(values: np.ndarray) -> float:
+    return float(np.median(values))
+
+
+def gap_threshold(intervals: np.ndarray, median: float | None = None) -> float:
     """Shortest interval counted as a gap (see the module docstring)."""
     d = np.asarray(intervals, dtype=float)
-    median = float(np.median(d))
-    robust_sd = 1.4826 * float(np.median(np.abs(d - median)))
-    return max(GAP_FACTOR * median, median + GAP_SPREAD * robust_sd)
+    mid = _median(d) if median is None else median
+    robust_sd = 1.4826 * _median(np.abs(d - mid))
+    return max(GAP_FACTOR * mid, mid + GAP_SPREAD * robust_sd)
 
 
-def find_gaps(time: np.ndarray, threshold: float | None = None) -> tuple[np.ndarray, float | None]:
+def find_gaps(
+    time: np.ndarray, threshold: float | None = None, *, intervals: np.ndarray | None = None,
+    median: float | None = None,
+) -> tuple[np.ndarray, float | None]:
     """Gaps of one channel: ``(k, 2)`` array of (last sample before, first after) times.
 
     ``threshold`` defaults to :func:`gap_threshold` of the channel's intervals;
@@ -139,8 +153,8 @@ def find_gaps(time: np.ndarray, threshold: float | None = None) -> tuple[np.ndar
     t = np.asarray(time, dtype=float)
     if t.size < 3:
         return np.empty((0, 2)), None
-    d = np.diff(t)
-    limit = gap_threshold(d) if threshold is None else float(threshold)
+    d = np.diff(t) if intervals is None else intervals
+    limit = gap_threshold(d, median) if threshold is None else float(threshold)
     k = np.flatnonzero(d > limit)
     return np.column_stack([t[k], t[k + 1]]), limit
 
@@ -188,21 +202,24 @@ class ChannelTiming:
         }
 
 
-def channel_timing(time: np.ndarray) -> ChannelTiming:
-    """Rate, regularity and gaps of one channel's (increasing) timestamps."""
+def channel_timing(time: np.ndarray, intervals: np.ndarray | None = None) -> ChannelTiming:
+    """Rate, regularity and gaps of one channel's (increasing) timestamps
+    (``intervals = np.diff(time)`` if the caller has it)."""
     t = np.asarray(time, dtype=float)
     if t.size == 0:
         return ChannelTiming(0, None, None, None, None, False, None, (), 0, 0.0)
     start, end = float(t[0]), float(t[-1])
     if t.size < 2:
         return ChannelTiming(1, start, end, None, None, False, None, (), 0, 0.0)
-    d = np.diff(t)
-    median = float(np.median(d))
-    gaps, limit = find_gaps(t)
-    inside = d if limit is None else d[d <= limit]
+    d = np.diff(t) if intervals is None else intervals
+    median = _median(d)
+    gaps, limit = find_gaps(t, intervals=d, median=median)
+    inside = d if limit is None or not gaps.size else d[d <= limit]
     if inside.size:
-        low, high = np.percentile(inside, [5.0, 95.0])
-        regular = bool(high - low <= REGULAR_SPREAD * median)
+        # 5th and 95th percentiles (nearest rank) in one partition
+        low_k, high_k = int(0.05 * (inside.size - 1)), int(np.ceil(0.95 * (inside.size - 1)))
+        part = np.partition(inside, (low_k, high_k))
+        regular = bool(part[high_k] - part[low_k] <= REGULAR_SPREAD * median)
     else:
         regular = False
     listed = tuple((float(a), float(b)) for a, b in gaps[:MAX_LISTED_GAPS])
