@@ -60,6 +60,39 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    import json
+
+    from pipeline.ingest.inspect import format_inspection, inspect_log
+
+    report = inspect_log(args.log, config=args.config)
+    print(json.dumps(report, indent=2, default=str) if args.json else format_inspection(report))
+    return EXIT_OK
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    import json
+
+    from pipeline.bench import suite
+    from pipeline.logformat import write_json_atomic
+
+    if args.list:
+        print("\n".join(suite.available_areas()))
+        return EXIT_OK
+    unknown = [a for a in args.areas if a not in suite.AREAS]
+    if unknown:
+        raise PipelineError(f"unknown benchmark area(s) {unknown}; choose from {list(suite.AREAS)}")
+
+    def show(area, result):
+        print(f"== {area}")
+        print(suite.format_area(area, result), flush=True)
+
+    result = suite.run_suite(args.workdir, args.areas or None, scale=args.scale, progress=show)
+    write_json_atomic(json.loads(json.dumps(result, default=str)), args.output)
+    print(f"wrote {args.output}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m pipeline",
@@ -79,6 +112,23 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--check", metavar="MANIFEST",
                      help="compare the checksums with a reference manifest (e.g. datasets/manifest.json); exit 1 on a difference")
     sim.set_defaults(func=_cmd_simulate)
+
+    ins = sub.add_parser("inspect", help="print a log's channels, units, rates, duration, gaps, completeness, metadata",
+                         description="Read a log (MCAP or CSV) as the pipeline does and describe it.")
+    ins.add_argument("log", help="the log file (.mcap, .csv)")
+    ins.add_argument("--config", help="rig config (TOML) mapping foreign topics/columns to channels")
+    ins.add_argument("--json", action="store_true", help="machine-readable output")
+    ins.set_defaults(func=_cmd_inspect)
+
+    ben = sub.add_parser("bench", help="speed and accuracy benchmarks, each beside a baseline from the same run",
+                         description="Run the benchmark suite; every figure is printed beside its baseline "
+                                     "measured in the same run, and the ratio. Results go to a JSON file.")
+    ben.add_argument("areas", nargs="*", help="areas to run (default: all; see --list)")
+    ben.add_argument("--list", action="store_true", help="list the available areas and exit")
+    ben.add_argument("--scale", type=float, default=1.0, help="problem-size factor (1 = the issue's sizes)")
+    ben.add_argument("--workdir", default="reports/bench", help="scratch folder for generated inputs (default: %(default)s)")
+    ben.add_argument("-o", "--output", default="reports/bench/results.json", help="results file (default: %(default)s)")
+    ben.set_defaults(func=_cmd_bench)
     return parser
 
 

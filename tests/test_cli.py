@@ -46,3 +46,36 @@ def test_unknown_experiment_is_bad_input(tmp_path, capsys):
 
 def test_no_command_prints_help(capsys):
     assert main([]) == EXIT_BAD_INPUT
+
+
+def test_inspect_a_shipped_log(capsys):
+    from pathlib import Path
+
+    log = Path(__file__).resolve().parents[1] / "datasets" / "pneu_sine_2hz_sensors.mcap"
+    assert main(["inspect", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert "pressure_a" in out and "complete" in out
+
+
+def test_inspect_bad_file_is_one_line_exit_2(tmp_path, capsys):
+    bad = tmp_path / "notes.mcap"
+    bad.write_bytes(b"this is not an mcap file at all")
+    assert main(["inspect", str(bad)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert str(bad) in err and err.count("\n") == 1
+
+
+def test_inspect_empty_file(tmp_path, capsys):
+    empty = tmp_path / "empty.csv"
+    empty.write_bytes(b"")
+    assert main(["inspect", str(empty)]) == EXIT_BAD_INPUT
+    assert "empty" in capsys.readouterr().err
+
+
+def test_bench_lists_areas(capsys):
+    assert main(["bench", "--list"]) == 0
+    assert "differentiate" in capsys.readouterr().out
+
+
+def test_bench_unknown_area(capsys):
+    assert main(["bench", "nope", "--workdir", "/tmp"]) == EXIT_BAD_INPUT
