@@ -214,3 +214,47 @@ def test_every_documented_failure_is_an_ingest_error(tmp_path):
     bad.write_text("time [s],position [m]\n0,x\n")
     with pytest.raises(IngestError):
         read_log(bad)
+
+
+# ------------------------------------------------------------------ to_canonical on a hand-made RawLog
+
+
+def test_to_canonical_union_axis_salvage_metadata_and_field_sources():
+    from pipeline.ingest.canonical import to_canonical
+    from pipeline.ingest.raw import Gap, RawChannel, RawLog, SourceInfo
+
+    fast = np.arange(0, 1.0, 0.001)
+    slow = np.arange(0, 1.0, 0.01) + 0.0005  # at instants the fast channel never has
+    raw = RawLog(
+        path="salvaged.mcap",
+        channels={
+            "/position": RawChannel(fast, np.sin(fast), "mm"),
+            "/pressure_a": RawChannel(slow, np.full(slow.size, 300.0), "kPa gauge"),
+            "/pressure_b": RawChannel(np.empty(0), np.empty(0), "Pa"),  # topic without messages
+            "/state/velocity": RawChannel(fast, np.cos(fast), "m/s"),  # a field of a multi-field message
+        },
+        metadata={"rig": "festo_slt20"},
+        completeness="corrupt",
+        warnings=["chunk at byte 4096: CRC mismatch"],
+        kept=[(0.0, 0.4), (0.5, 0.999)],
+        gaps=[Gap(0.4, 0.5, "chunk at byte 4096: CRC mismatch")],
+        time_origin_ns=1_700_000_000_000_000_000,
+        sources={"/state/velocity": SourceInfo("/state", "velocity", "json", "fields")},
+    )
+    log = to_canonical(raw)
+    assert log.completeness == "corrupt" and "chunk at byte 4096: CRC mismatch" in log.warnings
+    assert log.metadata["kept_ranges"] == [[0.0, 0.4], [0.5, 0.999]]
+    assert log.metadata["lost_ranges"] == [{"start": 0.4, "end": 0.5, "reason": "chunk at byte 4096: CRC mismatch"}]
+    assert log.metadata["time_origin_ns"] == 1_700_000_000_000_000_000
+    # the field source is not mistaken for a native topic: dropped with a warning (no config)
+    assert "velocity" not in log.data.columns and log.metadata["dropped_sources"] == ["/state/velocity"]
+    # union axis: every instant of both channels, each NaN where it has no sample
+    assert log.time.size == fast.size + slow.size and np.all(np.diff(log.time) > 0)
+    pos, pa = log.channel("position"), log.channel("pressure_a")
+    assert np.isfinite(pos).sum() == fast.size and np.isfinite(pa).sum() == slow.size
+    assert not (np.isfinite(pos) & np.isfinite(pa)).any()
+    assert np.array_equal(log.time[np.isfinite(pos)], fast)
+    assert np.allclose(pos[np.isfinite(pos)], np.sin(fast) * 1e-3, rtol=1e-15, atol=0)
+    assert np.all(pa[np.isfinite(pa)] == pytest.approx(300e3 + ATM, rel=1e-15))
+    assert log.has("pressure_b") and np.isnan(log.channel("pressure_b")).all()
+    assert log.metadata["channels"]["pressure_b"]["samples"] == 0
