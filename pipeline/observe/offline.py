@@ -1,0 +1,265 @@
+"""Every observer, offline, on a conditioned log (the ``observe`` step of ``python -m pipeline run``).
+
+:func:`run_observers` picks the inputs from the log, runs
+
+- ``energy``: the energy-based Lyapunov observer, pneumatic (Ch. III eq. 4) or
+  chemofluidic (Ch. IV eq. 22) by the rig's kind;
+- ``force_error``: the force-error observer (Ch. III eqs. 10 to 18), pneumatic only;
+- ``ukf``: the filterpy UKF baseline over (x, v, P_a, P_b), pneumatic only,
+
+and returns the estimates on the log's time axis with the reason for each one
+it skipped.  The force-error observer and the UKF are written for the
+pneumatic chamber law (eq. 2 with an air orifice); a chemofluidic version
+would need the energy balance of eq. (6) with the product enthalpy and the
+heat loss inside their models (and, for the force-error observer, the gain
+derivation redone for it), which is not a cheap extension: on chemofluidic
+logs they are skipped with that reason.
+
+Inputs (all SI):
+
+- position: ``position``;
+- velocity, acceleration: ``derivatives="estimated"`` (default) takes the
+  condition stage's zero-lag ``condition/velocity`` / ``condition/acceleration``,
+  ``"logged"`` the rig's analog-differentiator channels ``velocity`` /
+  ``acceleration`` (what the on-board observer used).  When the chosen pair
+  is missing the other is used and a warning says so;
+- valve area: ``valve_source="valve_area"`` (the logged signed area),
+  ``"spool_position"`` (:func:`pipeline.physics.valve.spool_to_area` of the
+  measured spool position), or ``"auto"`` (default: ``valve_area`` if logged,
+  else the spool);
+- supply: ``pressure_supply`` (pneumatic; the rig's ``supply_pressure`` when
+  not logged) or the measured ``pressure_reservoir`` (chemofluidic, required);
+- initial pressure: ``initial_pressure`` (default 101325 Pa in both
+  chambers, the dissertation's Fig. 3-4 start), a scalar, a pair, or None
+  for the rig's atmospheric pressure.
+
+Missing samples (NaN left by resampling across a gap) in an input are filled
+by holding the neighbouring sample; the count is reported as a warning.
+
+The UKF runs 2 000 to 5 000 samples/s: logs longer than ``ukf_max_samples``
+(default :data:`UKF_MAX_SAMPLES`) skip it with that reason unless
+``ukf_max_samples=None``.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from pipeline.errors import BadInputError
+from pipeline.log import Log
+from pipeline.observe.energy import energy_observer_chemofluidic, energy_observer_pneumatic
+from pipeline.observe.force_error import force_error_observer_pneumatic
+from pipeline.observe.kalman import ukf_pneumatic
+from pipeline.physics.params import ChemofluidicRig, PneumaticRig
+from pipeline.physics.valve import spool_to_area
+
+#: Observers in run order.
+OBSERVERS = ("energy", "force_error", "ukf")
+#: Longest log (samples) on which the UKF runs by default (~4 to 10 s of CPU at 2 to 5 k samples/s).
+UKF_MAX_SAMPLES = 20_000
+#: Default initial pressure of every observer in both chambers [Pa] (Ch. III sec. 6).
+DEFAULT_INITIAL_PRESSURE = 101325.0
+DERIVATIVE_SOURCES = ("estimated", "logged")
+VALVE_SOURCES = ("auto", "valve_area", "spool_position")
+
+_DERIVATIVE_CHANNELS = {
+    "estimated": ("condition/velocity", "condition/acceleration"),
+    "logged": ("velocity", "acceleration"),
+}
+
+
+@njit(cache=True)
+def _spool_areas(spool, valve):
+    out = np.empty(spool.size)
+    for k in range(spool.size):
+        out[k] = spool_to_area(spool[k], valve)
+    return out
+
+
+def spool_positions_to_area(spool_position: np.ndarray, valve) -> np.ndarray:
+    """Signed geometric valve area [m^2] of each spool position [m] (:func:`physics.valve.spool_to_area`)."""
+    return _spool_areas(np.ascontiguousarray(spool_position, dtype=float), valve)
+
+
+@dataclass
+class ObserverInputs:
+    """What the observers are fed, on the log's time axis (SI), and where each input came from."""
+
+    time: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray | None
+    valve_area: np.ndarray
+    supply_pressure: np.ndarray | float
+    sources: dict[str, str]
+    warnings: list[str] = field(default_factory=list)
+
+
+@dataclass
+class ObserverRun:
+    """Output of :func:`run_observers`.
+
+    ``estimates``: observer name -> (P_a_hat, P_b_hat) [Pa]; ``skipped``: name ->
+    reason; ``inputs``: JSON-ready description of the inputs and settings;
+    ``timings``: name -> wall time [s]; ``warnings``: notes for the summary.
+    """
+
+    estimates: dict[str, tuple[np.ndarray, np.ndarray]]
+    skipped: dict[str, str]
+    inputs: dict[str, Any]
+    timings: dict[str, float]
+    warnings: list[str]
+
+    def channels(self) -> dict[str, np.ndarray]:
+        """``observer/<name>/pressure_a`` / ``_b`` columns (canonical channel names)."""
+        out = {}
+        for name, (pa, pb) in self.estimates.items():
+            out[f"observer/{name}/pressure_a"] = pa
+            out[f"observer/{name}/pressure_b"] = pb
+        return out
+
+
+def _filled(log: Log, name: str, warnings: list[str]) -> np.ndarray | None:
+    """The channel with NaN samples held from the neighbours; None if absent or all NaN."""
+    if not log.has(name):
+        return None
+    values = log.channel(name)
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return values
+    if bad.all():
+        return None
+    idx = np.where(~bad, np.arange(values.size), 0)
+    np.maximum.accumulate(idx, out=idx)  # forward hold
+    out = values[idx]
+    first = int(np.argmax(~bad))
+    out[:first] = values[first]  # backward hold at the start
+    warnings.append(f"observe: {int(bad.sum())} missing samples of {name} held from the previous sample")
+    return out
+
+
+def observer_inputs(log: Log, rig: PneumaticRig | ChemofluidicRig, derivatives: str = "estimated",
+                    valve_source: str = "auto") -> ObserverInputs | str:
+    """The observers' inputs from ``log`` (module docstring), or the reason they cannot run."""
+    if derivatives not in DERIVATIVE_SOURCES:
+        raise BadInputError(f"derivatives must be one of {DERIVATIVE_SOURCES}, got {derivatives!r}")
+    if valve_source not in VALVE_SOURCES:
+        raise BadInputError(f"valve_source must be one of {VALVE_SOURCES}, got {valve_source!r}")
+    warnings: list[str] = []
+    sources: dict[str, str] = {}
+    position = _filled(log, "position", warnings)
+    if position is None:
+        return "no position channel"
+    # valve area
+    area = None
+    if valve_source in ("auto", "valve_area"):
+        area = _filled(log, "valve_area", warnings)
+        if area is not None:
+            sources["valve_area"] = "valve_area"
+    if area is None and valve_source in ("auto", "spool_position"):
+        spool = _filled(log, "spool_position", warnings)
+        if spool is not None:
+            area = spool_positions_to_area(spool, rig.valve)
+            sources["valve_area"] = "spool_to_area(spool_position)"
+    if area is None:
+        return ("no valve area: the log has neither valve_area nor spool_position (open-loop run?)"
+                if valve_source == "auto" else f"valve_source={valve_source!r} but that channel is not in the log")
+    # velocity and acceleration
+    other = "logged" if derivatives == "estimated" else "estimated"
+    chosen = derivatives
+    v_name, a_name = _DERIVATIVE_CHANNELS[derivatives]
+    velocity = _filled(log, v_name, warnings)
+    if velocity is None:
+        v_name, a_name = _DERIVATIVE_CHANNELS[other]
+        velocity = _filled(log, v_name, warnings)
+        chosen = other
+        if velocity is None:
+            return "no velocity: neither condition/velocity nor velocity in the log"
+        warnings.append(f"observe: derivatives={derivatives!r} asked, but {_DERIVATIVE_CHANNELS[derivatives][0]} "
+                        f"is missing; used {v_name} / {a_name}")
+    acceleration = _filled(log, a_name, warnings)
+    sources["velocity"] = v_name
+    sources["acceleration"] = a_name if acceleration is not None else "absent"
+    sources["derivatives"] = chosen
+    # supply
+    if isinstance(rig, PneumaticRig):
+        supply = _filled(log, "pressure_supply", warnings)
+        if supply is None:
+            supply = float(rig.supply_pressure)
+            sources["supply_pressure"] = f"rig {rig.name} supply_pressure ({supply:.0f} Pa)"
+        else:
+            sources["supply_pressure"] = "pressure_supply"
+    else:
+        supply = _filled(log, "pressure_reservoir", warnings)
+        if supply is None:
+            return "no pressure_reservoir channel (the chemofluidic observer needs the measured reservoir pressure)"
+        sources["supply_pressure"] = "pressure_reservoir"
+        if np.any(supply <= 0.0):
+            supply = np.maximum(supply, 1.0)
+            warnings.append("observe: non-positive reservoir pressure samples floored at 1 Pa")
+    return ObserverInputs(log.time, position, velocity, acceleration, area, supply, sources, warnings)
+
+
+def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives: str = "estimated",
+                  initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, valve_source: str = "auto",
+                  observers: tuple[str, ...] = OBSERVERS,
+                  ukf_max_samples: int | None = UKF_MAX_SAMPLES) -> ObserverRun:
+    """Run the requested observers on ``log`` with ``rig`` (module docstring)."""
+    unknown = set(observers) - set(OBSERVERS)
+    if unknown:
+        raise BadInputError(f"unknown observers {sorted(unknown)}; choose from {OBSERVERS}")
+    if not isinstance(rig, (PneumaticRig, ChemofluidicRig)):
+        raise BadInputError(f"run_observers needs a rig parameter set, got {type(rig).__name__}")
+    estimates: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    skipped: dict[str, str] = {}
+    timings: dict[str, float] = {}
+    inputs = observer_inputs(log, rig, derivatives, valve_source)
+    p0 = rig.atmospheric_pressure if initial_pressure is None else initial_pressure
+    if isinstance(inputs, str):
+        return ObserverRun({}, {name: inputs for name in observers}, {"reason": inputs}, {}, [])
+    pneumatic = isinstance(rig, PneumaticRig)
+    t = inputs.time
+    description: dict[str, Any] = {
+        "sources": inputs.sources,
+        "initial_pressure": np.atleast_1d(np.asarray(p0, dtype=float)).tolist(),
+        "rig_kind": "pneumatic" if pneumatic else "chemofluidic",
+        "samples": int(t.size),
+        "ukf_max_samples": ukf_max_samples,
+    }
+    for name in observers:
+        start = _time.perf_counter()
+        if name == "energy":
+            fn = energy_observer_pneumatic if pneumatic else energy_observer_chemofluidic
+            estimates[name] = fn(t, inputs.position, inputs.velocity, inputs.valve_area, inputs.supply_pressure,
+                                 rig, initial_pressure=p0)
+        elif not pneumatic:
+            skipped[name] = (f"{name} observer is written for the pneumatic chamber law (Ch. III eq. 2); "
+                             "not extended to the chemofluidic energy balance (Ch. IV eq. 6)")
+            continue
+        elif name == "force_error":
+            if inputs.acceleration is None:
+                skipped[name] = "no acceleration channel (logged or estimated)"
+                continue
+            estimates[name] = force_error_observer_pneumatic(t, inputs.position, inputs.velocity,
+                                                             inputs.acceleration, inputs.valve_area,
+                                                             inputs.supply_pressure, rig, initial_pressure=p0)
+        elif name == "ukf":
+            if ukf_max_samples is not None and t.size > ukf_max_samples:
+                skipped[name] = (f"log has {t.size} samples, more than ukf_max_samples = {ukf_max_samples} "
+                                 "(the filterpy UKF runs ~5 000 samples/s); pass ukf_max_samples=None to run it")
+                continue
+            result = ukf_pneumatic(t, inputs.position, inputs.valve_area, inputs.supply_pressure, rig,
+                                   initial_pressure=p0, velocity=inputs.velocity)
+            estimates[name] = (result.pa_hat, result.pb_hat)
+        timings[name] = _time.perf_counter() - start
+    for name, (pa, pb) in estimates.items():
+        if not (np.all(np.isfinite(pa)) and np.all(np.isfinite(pb))):  # pragma: no cover - kernels floor
+            raise BadInputError(f"observer {name} produced non-finite estimates")
+    description["samples_per_second"] = {k: (float(t.size / v) if v > 0 else None) for k, v in timings.items()}
+    return ObserverRun(estimates, skipped, description, timings, inputs.warnings)
