@@ -173,7 +173,8 @@ def read_log(
             digest_future = pool.submit(file_sha256, target)
             raw = _read_raw(target, rig_config, kind)
             digest = digest_future.result()
-    log = to_canonical(raw, rig_config, source=target, sha256=digest)
+    log = to_canonical(raw, rig_config, source=target, sha256=digest, consume=True)
+    del raw
     log.metadata.setdefault("source_format", kind)
     wanted = list(required)
     if wanted:

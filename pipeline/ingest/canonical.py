@@ -299,6 +299,7 @@ def to_canonical(
     source: str | os.PathLike[str] | None = None,
     *,
     sha256: str | None = None,
+    consume: bool = False,
 ) -> Log:
     """Build the canonical :class:`Log` from a raw log (see the module docstring).
 
@@ -308,6 +309,9 @@ def to_canonical(
         source: the file, for messages and ``metadata["source_file"]``
             (default: ``raw.path``).
         sha256: the file's SHA-256, stored as ``metadata["sha256"]``.
+        consume: the raw log is not used afterwards (``read_log``): its
+            arrays may become the frame's columns without a copy.  By
+            default the log shares no memory with ``raw``.
 
     Raises:
         UnknownTopicError, ChannelUnitError, TimestampError,
@@ -346,19 +350,23 @@ def to_canonical(
         warnings.append(rate_note)
 
     grid, rows = union_time_axis([m.time for m in mapped])
-    # One (channels, time) block, filled in place and handed to pandas without a
-    # copy: the frame is the only full-size copy besides the raw arrays.
-    block = np.empty((len(mapped), grid.size))
-    for j, (values, row) in enumerate(zip(si_values, rows)):
-        if row is None:
-            block[j] = values
+    raw_arrays = {id(m.values) for m in mapped} | {id(m.time) for m in mapped}
+    columns: dict[str, np.ndarray] = {}
+    for j, (m, values, row) in enumerate(zip(mapped, si_values, rows)):
+        if row is not None:
+            column = np.full(grid.size, np.nan)
+            column[row] = values
+        elif id(values) in raw_arrays and not (consume and values.flags.writeable):
+            column = np.array(values, dtype=float)  # the raw log stays the caller's
         else:
-            block[j].fill(np.nan)
-            block[j, row] = values
+            column = values  # a fresh SI array, or the raw one handed over (consume)
+        columns[m.channel] = column
         si_values[j] = None  # type: ignore[call-overload]
-    frame = pd.DataFrame(
-        block.T, index=pd.Index(grid, name="time"), columns=[m.channel for m in mapped], copy=False
-    )
+    if id(grid) in raw_arrays and not consume:
+        grid = grid.copy()
+    # copy=False: one block per column, no consolidation copy (peak memory).
+    frame = pd.DataFrame(columns, index=pd.Index(grid, name="time"), copy=False)
+    del columns
 
     raw_warnings = list(getattr(raw, "warnings", []) or [])
     all_warnings = raw_warnings + warnings

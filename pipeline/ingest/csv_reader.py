@@ -33,8 +33,11 @@ editor shows it) and the column; decreasing or repeated time ->
 :class:`TimestampError` naming the line and the times; not text ->
 :class:`NotALogError`.
 
-Speed: the bulk parse is ``pyarrow.csv`` (multi-threaded, from the byte
-after the comment lines).  If it refuses the data, a strict
+Speed and memory: the bulk parse is ``pyarrow.csv`` (multi-threaded), fed
+16 MiB pieces of the file cut at line ends, each converted straight into one
+preallocated ``(columns, rows)`` float64 block; one ``read_csv`` call on the
+whole file would hold all the text and parsed blocks at once (Arrow's pool
+peaks at ~1.6x the file size, 5x the decoded frame for our layout).  If it refuses the data, a strict
 line-by-line parse either finds the offending line (and raises) or, when
 pyarrow was only stricter than our rules, produces the table itself.
 """
@@ -324,15 +327,64 @@ def _strict_parse(
     return np.asarray(rows, dtype=float), np.asarray(present_rows, dtype=bool)
 
 
+class _Columns:
+    """Growing (columns, rows) float64 block filled piece by piece, with lazy presence masks."""
+
+    def __init__(self, width: int, capacity: int) -> None:
+        self.block = np.empty((width, max(capacity, 1)))
+        self.present: list[np.ndarray | None] = [None] * width
+        self.rows = 0
+
+    def _grow(self, needed: int) -> None:
+        capacity = max(needed, int(self.block.shape[1] * 1.25) + 1)
+        block = np.empty((self.block.shape[0], capacity))
+        block[:, : self.rows] = self.block[:, : self.rows]
+        self.block = block
+        for j, mask in enumerate(self.present):
+            if mask is not None:
+                grown = np.ones(capacity, dtype=bool)
+                grown[: self.rows] = mask[: self.rows]
+                self.present[j] = grown
+
+    def append(self, table) -> None:  # a pyarrow Table of float64 columns
+        n = table.num_rows
+        if self.rows + n > self.block.shape[1]:
+            self._grow(self.rows + n)
+        stop = self.rows + n
+        for j, column in enumerate(table.columns):
+            self.block[j, self.rows : stop] = column.to_numpy()  # nulls -> NaN
+            if column.null_count:
+                if self.present[j] is None:
+                    self.present[j] = np.ones(self.block.shape[1], dtype=bool)
+                self.present[j][self.rows : stop] = ~column.is_null().to_numpy()
+        self.rows = stop
+
+    def result(self) -> tuple[list[np.ndarray], list[np.ndarray | None]]:
+        n = self.rows
+        values = [self.block[j, :n] for j in range(self.block.shape[0])]
+        return values, [None if m is None else m[:n] for m in self.present]
+
+
+#: Bytes of CSV text handed to pyarrow at once.  Parsing a whole file at once
+#: holds its text and every parsed block in Arrow's pool (~1.6 x the file
+#: size); 16 MiB pieces keep that bounded at the same speed (measured here).
+_PIECE_BYTES = 16 << 20
+
+
 def _arrow_parse(
     path: Path, offset: int, names: list[str], delimiter: str, decimal: str
 ) -> tuple[list[np.ndarray], list[np.ndarray | None]] | None:
-    """pyarrow bulk parse; None if pyarrow refuses (then the strict parser decides)."""
+    """pyarrow bulk parse; None if pyarrow refuses (then the strict parser decides).
+
+    The file is parsed in pieces of :data:`_PIECE_BYTES` cut at line ends, each
+    (multi-threaded) into one preallocated ``(columns, rows)`` block: the
+    returned columns are rows of that block (no concatenation copy).
+    """
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
     float64 = pa.float64()
-    read = pacsv.ReadOptions(column_names=names, use_threads=True, block_size=8 << 20)
+    read = pacsv.ReadOptions(column_names=names, use_threads=True, block_size=4 << 20)
     parse = pacsv.ParseOptions(delimiter=delimiter, newlines_in_values=False, ignore_empty_lines=True)
     convert = pacsv.ConvertOptions(
         column_types={name: float64 for name in names},
@@ -341,24 +393,44 @@ def _arrow_parse(
         quoted_strings_can_be_null=True,
         decimal_point=decimal,
     )
+    remaining = os.path.getsize(path) - offset
+    columns: _Columns | None = None
+    buffer = bytearray(_PIECE_BYTES)  # reused: the unparsed tail of a piece moves to its front
+    filled = 0
     try:
-        # A plain file stream, not a memory map: mapped file pages would count
-        # as the reader's memory (RSS) although they are only page cache.
-        with pa.OSFile(str(path), "r") as source:
-            source.seek(offset)
-            table = pacsv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
+        with open(path, "rb", buffering=0) as stream:
+            stream.seek(offset)
+            while True:
+                if filled == len(buffer):  # one line longer than the buffer
+                    buffer.extend(bytes(len(buffer)))
+                with memoryview(buffer) as view:
+                    n = stream.readinto(view[filled:])
+                end = filled + (n or 0)
+                eof = not n
+                cut = end if eof else buffer.rfind(b"\n", 0, end) + 1
+                if cut == 0 and not eof:
+                    filled = end
+                    continue
+                if cut:
+                    with memoryview(buffer) as view:
+                        source = pa.py_buffer(view[:cut])
+                        table = pacsv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
+                        del source
+                    if columns is None:
+                        # rows per byte of this piece, for the whole file (+2 %: grows if short)
+                        estimate = int(table.num_rows * remaining / max(cut, 1) * 1.02) + 16
+                        columns = _Columns(len(names), estimate)
+                    columns.append(table)
+                    del table
+                buffer[: end - cut] = buffer[cut:end]
+                filled = end - cut
+                if eof:
+                    break
     except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError, UnicodeDecodeError):
         return None
-    arrow_columns = table.columns
-    del table
-    values: list[np.ndarray] = []
-    present: list[np.ndarray | None] = []
-    for j, column in enumerate(arrow_columns):
-        arrow_columns[j] = None  # free each Arrow column once converted (peak memory)
-        values.append(np.ascontiguousarray(column.to_numpy(), dtype=float))  # nulls -> NaN
-        present.append(None if column.null_count == 0 else ~np.asarray(column.is_null().to_numpy()))
-        del column
-    return values, present
+    if columns is None:
+        return [np.empty(0) for _ in names], [None] * len(names)
+    return columns.result()
 
 
 def _data_line_of_row(path: Path, offset: int, first_line: int, row: int, encoding: str) -> int:
