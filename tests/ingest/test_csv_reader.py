@@ -312,3 +312,32 @@ def test_parse_csv_reports_layout(tmp_path):
     table = parse_csv(_write(tmp_path, "p.csv", "time [ms];x [V];y\n0;1;2\n1;2;3\n"))
     assert table.delimiter == ";" and table.header and table.time_unit == "ms"
     assert [(c.name, c.unit) for c in table.columns] == [("x", "V"), ("y", None)]
+
+
+@pytest.mark.parametrize("piece", [7, 64, 1000])
+def test_piecewise_parse_matches_a_single_piece(tmp_path, monkeypatch, piece):
+    # Pieces shorter than a line (buffer growth), row estimates too small (block growth),
+    # absent samples in later pieces only (mask created late), a last line without newline.
+    rng = np.random.default_rng(piece)
+    lines = ["# c", "time [s],position [m],pressure_a [Pa]"]
+    for k in range(300):
+        pos = "" if k in (250, 251) else repr(float(rng.standard_normal()))
+        width = "0" * int(rng.integers(0, 40))  # variable line lengths
+        lines.append(f"{k / 1000!r},{pos},1{width}.5")
+    path = _write(tmp_path, "pieces.csv", "\n".join(lines))
+    whole = read_csv(path)
+    monkeypatch.setattr(csv_reader, "_PIECE_BYTES", piece)
+    pieces = read_csv(path)
+    for name in ("position", "pressure_a"):
+        a, b = whole.channels[name], pieces.channels[name]
+        assert np.array_equal(a.time, b.time) and np.array_equal(a.values, b.values), name
+    assert whole.channels["position"].time.size == 298 and whole.channels["pressure_a"].time.size == 300
+
+
+def test_read_log_frame_does_not_alias_a_reused_raw(tmp_path):
+    from pipeline.ingest.canonical import to_canonical
+
+    raw = read_csv(_write(tmp_path, "a.csv", "time [s],position [m]\n0,1\n1,2\n"))
+    log = to_canonical(raw)
+    log.data.iloc[0, 0] = 99.0
+    assert raw.channels["position"].values[0] == 1.0
