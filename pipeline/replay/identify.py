@@ -79,6 +79,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import functools
 import json
 import math
 import os
@@ -109,11 +110,13 @@ __all__ = [
     "IdentificationResult",
     "identify",
     "write_params",
+    "identify_to_file",
     "observer_error_before_after",
     "catalyst_model_error_before_after",
     "discharge_coefficient_curve",
     "simulate_catalyst_volume",
     "sensor_filter",
+    "shipped_datasets_before_after",
     "PARAMETER_ALIASES",
     "DEFAULT_KNOTS",
 ]
@@ -385,13 +388,22 @@ def sensor_filter(values: np.ndarray, sample_time: float, cutoff_hz: float) -> n
     x = np.asarray(values, dtype=float)
     if cutoff_hz <= 0.0 or x.size == 0:
         return x.copy()
+    coefficients = _lowpass_coefficients(float(sample_time), float(cutoff_hz))
+    if coefficients is None:
+        return x.copy()  # corner at or above Nyquist: the filter cannot be represented, nor matters
+    b, a, zi = coefficients
+    return signal.lfilter(b, a, x, zi=zi * x[0])[0]
+
+
+@functools.lru_cache(maxsize=64)
+def _lowpass_coefficients(sample_time: float, cutoff_hz: float):
+    """(b, a, steady-state zi per unit input) of :func:`sensor_filter`, or None above Nyquist."""
     w = 2.0 * math.pi * cutoff_hz
     if w * sample_time / 2.0 >= math.pi / 2.0 * 0.999:
-        return x.copy()  # corner at or above Nyquist: the filter cannot be represented, nor matters
+        return None
     k = w / math.tan(w * sample_time / 2.0)
     b, a = signal.bilinear([w * w], [1.0, math.sqrt(2.0) * w, w * w], fs=k / 2.0)
-    zi = signal.lfilter_zi(b, a) * x[0]
-    return signal.lfilter(b, a, x, zi=zi)[0]
+    return b, a, signal.lfilter_zi(b, a)
 
 
 def _first_order_lag(values: np.ndarray, sample_time: float, time_constant: float) -> np.ndarray:
@@ -1363,36 +1375,76 @@ def write_params(result: IdentificationResult, base_rig_name: str | os.PathLike,
     return out
 
 
+def identify_to_file(log: Log | str | os.PathLike, path: str | os.PathLike, rig=None, *,
+                     what: Iterable[str] | str | None = None, **options: Any) -> tuple[IdentificationResult, Path]:
+    """:func:`identify` then :func:`write_params` (base: ``rig`` if a name/path, else the log's rig).
+
+    The library entry point for an ``identify LOG -o FILE`` command; the file
+    is what ``run LOG --params FILE`` (``pipeline.run.run_log(params=...)``) reads.
+    """
+    log_obj, _ = _as_log(log)
+    result = identify(log_obj, rig, what=what, **options)
+    if isinstance(rig, (str, os.PathLike)):
+        base = rig
+    else:
+        base = log_obj.metadata.get("rig") or (rig.name if rig is not None else None)
+    if not base:
+        raise IdentificationError("no base rig for the parameter file: pass rig=")
+    return result, write_params(result, base, path)
+
+
 # --------------------------------------------------------------------------------------------
 # Before / after
 # --------------------------------------------------------------------------------------------
 
-def _observer_errors(log: Log, rig, velocity: str, initial_pressure, settle: float) -> dict[str, Any]:
-    """Energy observer on ``log`` with ``rig``: error after convergence per chamber against truth and measured."""
+def _observer_errors(log: Log, rig, velocity: str, initial_pressure, settle: float,
+                     observers: Sequence[str] = ("energy",)) -> dict[str, Any]:
+    """Observers on ``log`` with ``rig``: error after convergence per chamber against truth and measured.
+
+    ``observers``: "energy" (Ch. III eq. 4 / Ch. IV eq. 22; depends on Cd) and,
+    pneumatic only, "force_error" (Ch. III eqs. 10-18; depends on Cd and on M,
+    B, F_c through the force balance).  Result keys: "energy" (and
+    "force_error") -> {"truth": ..., "measured": ...}; the energy observer's
+    numbers are also at the top level (``"truth"``, ``"measured"``).
+    """
     from pipeline.emulate.quicklook import observer_error_after_convergence
-    from pipeline.observe import energy_observer_chemofluidic, energy_observer_pneumatic
+    from pipeline.observe import (energy_observer_chemofluidic, energy_observer_pneumatic,
+                                  force_error_observer_pneumatic)
 
     t = log.time
     x = _channel(log, "position", "observer evaluation")
-    v, _a, v_source = _motion(log, velocity)
+    v, a, v_source = _motion(log, velocity)
     area = _channel(log, "valve_area", "observer evaluation")
+    estimates: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     if isinstance(rig, PneumaticRig):
         supply = log.channel("pressure_supply") if log.has("pressure_supply") else rig.supply_pressure
-        pa, pb = energy_observer_pneumatic(t, x, v, area, supply, rig, initial_pressure=initial_pressure)
-    else:
+        if "energy" in observers:
+            estimates["energy"] = energy_observer_pneumatic(t, x, v, area, supply, rig,
+                                                            initial_pressure=initial_pressure)
+        if "force_error" in observers:
+            estimates["force_error"] = force_error_observer_pneumatic(t, x, v, a, area, supply, rig,
+                                                                      initial_pressure=initial_pressure)
+    elif "energy" in observers:
         supply = _channel(log, "pressure_reservoir", "observer evaluation")
-        pa, pb = energy_observer_chemofluidic(t, x, v, area, supply, rig, initial_pressure=initial_pressure)
+        estimates["energy"] = energy_observer_chemofluidic(t, x, v, area, supply, rig,
+                                                           initial_pressure=initial_pressure)
     out: dict[str, Any] = {"velocity": v_source}
-    for ref, prefix in (("truth", "truth/"), ("measured", "")):
-        if not (log.has(f"{prefix}pressure_a") and log.has(f"{prefix}pressure_b")):
-            continue
-        per = {}
-        for ch, est in (("a", pa), ("b", pb)):
-            per[ch] = observer_error_after_convergence(t, est, log.channel(f"{prefix}pressure_{ch}"), settle=settle)
-        per["max_error"] = float(max(per["a"]["max_error"], per["b"]["max_error"]))
-        per["rms_error"] = float(math.sqrt(0.5 * (per["a"]["rms_error"] ** 2 + per["b"]["rms_error"] ** 2)))
-        per["convergence_time"] = float(max(per["a"]["convergence_time"], per["b"]["convergence_time"]))
-        out[ref] = per
+    for name, (pa, pb) in estimates.items():
+        block: dict[str, Any] = {}
+        for ref, prefix in (("truth", "truth/"), ("measured", "")):
+            if not (log.has(f"{prefix}pressure_a") and log.has(f"{prefix}pressure_b")):
+                continue
+            per: dict[str, Any] = {}
+            for ch, est in (("a", pa), ("b", pb)):
+                per[ch] = observer_error_after_convergence(t, est, log.channel(f"{prefix}pressure_{ch}"),
+                                                           settle=settle)
+            per["max_error"] = float(max(per["a"]["max_error"], per["b"]["max_error"]))
+            per["rms_error"] = float(math.sqrt(0.5 * (per["a"]["rms_error"] ** 2 + per["b"]["rms_error"] ** 2)))
+            per["convergence_time"] = float(max(per["a"]["convergence_time"], per["b"]["convergence_time"]))
+            block[ref] = per
+        out[name] = block
+    if "energy" in out:
+        out.update({k: v for k, v in out["energy"].items()})
     return out
 
 
@@ -1401,6 +1453,7 @@ def observer_error_before_after(log_with_sensors: Log | str | os.PathLike | None
                                 rig=None, params_file: str | os.PathLike | None = None, *,
                                 what: Iterable[str] | str | None = ("discharge_coefficient",),
                                 velocity: str = "auto", initial_pressure=None, settle: float = 0.5,
+                                observers: Sequence[str] = ("energy",),
                                 **identify_options: Any) -> dict[str, Any]:
     """The energy observer's error after convergence with the nominal rig and with identified parameters.
 
@@ -1411,7 +1464,9 @@ def observer_error_before_after(log_with_sensors: Log | str | os.PathLike | None
     and with ``load_rig(params_file)`` ("after").  Errors are from
     :func:`pipeline.emulate.quicklook.observer_error_after_convergence` (0.1 atm
     band, ``settle`` s) against the truth channels (emulated logs) and against
-    the measured pressures (sensors logs), per chamber, in Pa.
+    the measured pressures (sensors logs), per chamber, in Pa.  ``observers``
+    may add "force_error" (pneumatic), which also depends on the friction and
+    mass in the file.
 
     Returns ``{"identified": result dict or None, "params_file", "held_out": [{"log",
     "before", "after", "improvement_truth_max", "improvement_measured_max"}]}``.
@@ -1420,8 +1475,7 @@ def observer_error_before_after(log_with_sensors: Log | str | os.PathLike | None
     if log_with_sensors is not None:
         fit_log, _ = _as_log(log_with_sensors)
         rig_obj, rig_name = _as_rig(rig, fit_log)
-        result = identify(fit_log, rig_obj if not isinstance(rig, (str, os.PathLike)) else rig,
-                          what=what, velocity=velocity, **identify_options)
+        result = identify(fit_log, rig_obj, what=what, velocity=velocity, **identify_options)
         if params_file is None:
             raise IdentificationError("params_file: where to write the identified rig file")
         base = rig if isinstance(rig, (str, os.PathLike)) else (fit_log.metadata.get("rig") or rig_obj.name)
@@ -1436,8 +1490,8 @@ def observer_error_before_after(log_with_sensors: Log | str | os.PathLike | None
     for item in held:
         h_log, h_name = _as_log(item)
         before_rig = _as_rig(rig, h_log)[0]
-        before = _observer_errors(h_log, before_rig, velocity, initial_pressure, settle)
-        after = _observer_errors(h_log, after_rig, velocity, initial_pressure, settle)
+        before = _observer_errors(h_log, before_rig, velocity, initial_pressure, settle, observers)
+        after = _observer_errors(h_log, after_rig, velocity, initial_pressure, settle, observers)
         row: dict[str, Any] = {"log": h_name, "before": before, "after": after}
         for ref in ("truth", "measured"):
             if ref in before:
@@ -1466,7 +1520,7 @@ def catalyst_model_error_before_after(log_for_fit: Log | str | os.PathLike | Non
     if log_for_fit is not None:
         fit_log, _ = _as_log(log_for_fit)
         rig_obj, _ = _as_rig(rig, fit_log)
-        result = identify(fit_log, rig if rig is not None else None, what=what, **identify_options)
+        result = identify(fit_log, rig_obj, what=what, **identify_options)
         base = rig if isinstance(rig, (str, os.PathLike)) else (fit_log.metadata.get("rig") or rig_obj.name)
         if params_file is None:
             raise IdentificationError("params_file: where to write the identified rig file")
@@ -1496,3 +1550,70 @@ def catalyst_model_error_before_after(log_for_fit: Log | str | os.PathLike | Non
         rows.append(row)
     return {"identified": result.to_dict() if result else None, "params_file": os.fspath(params_file),
             "values": result.rig_overrides() if result else {}, "held_out": rows}
+
+
+# --------------------------------------------------------------------------------------------
+# The numbers of docs/IDENTIFICATION.md
+# --------------------------------------------------------------------------------------------
+
+#: (fit log, items, held-out logs, evaluation) of :func:`shipped_datasets_before_after`.
+SHIPPED_PLAN: dict[str, dict[str, Any]] = {
+    "pneumatic_observer": {
+        "fit": "pneu_sine_2hz_sensors", "what": ("discharge_coefficient", "friction"), "evaluate": "observer",
+        "held_out": ["pneu_sine_0p25hz_sensors", "pneu_sine_0p5hz_sensors", "pneu_sine_2hz_sensors",
+                     "pneu_sine_2hz_disturbance_sensors", "pneu_sine_2p5hz_sensors", "pneu_sine_3hz_sensors",
+                     "pneu_square_0p5hz_sensors", "pneu_square_1hz_sensors", "pneu_sine_0p25hz_observer",
+                     "pneu_sine_0p5hz_observer", "pneu_sine_2p5hz_observer", "pneu_square_0p5hz_observer",
+                     "pneu_sweep_observer"]},
+    "chemofluidic_observer": {
+        "fit": "chemo_sine_1hz_sensors", "what": ("discharge_coefficient", "friction"), "evaluate": "observer",
+        "held_out": ["chemo_sine_0p5hz_sensors", "chemo_sine_1hz_sensors", "chemo_sine_2hz_sensors",
+                     "chemo_square_0p5hz_sensors", "chemo_sine_0p5hz_observer", "chemo_sine_1hz_observer",
+                     "chemo_sine_2hz_observer", "chemo_square_0p5hz_observer"]},
+    "vessel_catalyst": {
+        "fit": "ch2_vessel_open_3s", "what": ("catalyst_area",), "evaluate": "catalyst",
+        "held_out": ["ch2_vessel_open_1s", "ch2_vessel_open_2s", "ch2_vessel_open_3s", "ch2_vessel_open_4s",
+                     "ch2_vessel_open_5s", "ch2_vessel_cyclic_1s"]},
+    "cylinder_catalyst": {
+        "fit": "ch2_cyl_4in_pulses", "what": ("catalyst_area", "catalyst_temperature"), "evaluate": "catalyst",
+        "held_out": ["ch2_cyl_1in_pulses", "ch2_cyl_1in_exhaust", "ch2_cyl_4in_pulses", "ch2_cyl_4in_exhaust",
+                     "ch2_cyl_variable_stroke"]},
+    "reservoir_catalyst": {
+        "fit": "chemo_sine_1hz_sensors", "what": ("discharge_coefficient", "catalyst_area", "catalyst_temperature"),
+        "evaluate": "catalyst",
+        "held_out": ["chemo_sine_0p5hz_sensors", "chemo_sine_1hz_sensors", "chemo_sine_2hz_sensors",
+                     "chemo_square_0p5hz_sensors"]},
+}
+
+
+def shipped_datasets_before_after(datasets_dir: str | os.PathLike = "datasets",
+                                  out_dir: str | os.PathLike = "identified", *,
+                                  plan: Mapping[str, Mapping[str, Any]] | None = None,
+                                  velocity: str = "auto") -> dict[str, Any]:
+    """Run :data:`SHIPPED_PLAN`: identify on one shipped log, write ``out_dir/<case>.toml``, evaluate held-out logs.
+
+    Observer cases report the energy observer (and, pneumatic, the force-error
+    observer) from atmospheric pressure, before (nominal rig) and after (the
+    file); catalyst cases the catalyst-fed volume model's NRMSE and max error.
+    Returns {case: {"fit", "values", "params_file", "warnings", "held_out": rows}}.
+    """
+    directory = Path(datasets_dir)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    report: dict[str, Any] = {}
+    for case, spec in (plan or SHIPPED_PLAN).items():
+        fit_path = directory / f"{spec['fit']}.mcap"
+        held = [directory / f"{name}.mcap" for name in spec["held_out"]]
+        params_file = out / f"{case}.toml"
+        if spec["evaluate"] == "observer":
+            observers = ("energy", "force_error") if case.startswith("pneumatic") else ("energy",)
+            res = observer_error_before_after(fit_path, held, None, params_file, what=spec["what"],
+                                              velocity=velocity, observers=observers)
+        else:
+            res = catalyst_model_error_before_after(fit_path, held, None, params_file, what=spec["what"])
+        identified = res["identified"] or {}
+        report[case] = {"fit": spec["fit"], "what": list(spec["what"]), "params_file": str(params_file),
+                        "values": {k: {"value": v["value"], "std": v["std"], "nominal": v["nominal"]}
+                                   for k, v in identified.get("parameters", {}).items()},
+                        "warnings": identified.get("warnings", []), "held_out": res["held_out"]}
+    return report

@@ -268,3 +268,14 @@ def test_block_standard_error_sees_correlated_residuals():
     actual = float(np.std(estimates))
     assert np.median(white) < 0.35 * actual  # the white-noise formula is far too optimistic here
     assert np.median(block) == pytest.approx(actual, rel=0.3)
+
+
+def test_identify_to_file_from_a_shipped_log_is_json_ready(tmp_path):
+    """Defaults on a shipped Ch. III run: Cd and friction, a loadable file, a JSON-serialisable result."""
+    result, path = ident.identify_to_file(DATASETS / "pneu_sine_2hz_sensors.mcap", tmp_path / "f.toml")
+    assert set(result.rig_overrides()) == {"valve.discharge_coefficient", "load.viscous_friction",
+                                           "load.coulomb_friction"}
+    assert load_rig(path).valve.discharge_coefficient == pytest.approx(result.value("valve.discharge_coefficient"),
+                                                                       rel=1e-5)
+    text = json.dumps(result.to_dict())
+    assert "valve.discharge_coefficient" in text and result.groups[0].data["velocity"]
