@@ -356,15 +356,20 @@ def _fill_records(q, present, decimals, stamps, seq, counts, row, col, buf, limi
 
 def write_derived_mcap(columns: dict[str, np.ndarray], time: np.ndarray, path: str | os.PathLike,
                        metadata: dict[str, Any], *, prefix: str = DERIVED_PREFIX,
-                       chunk_size: int = 1 << 20) -> Path:
+                       chunk_size: int = 1 << 20, format_name: str = "pipeline-derived-mcap",
+                       warnings: list[str] | None = None, completeness: str | None = None) -> Path:
     """Write canonical channels as an MCAP with topics ``prefix + "/" + channel`` (module docstring).
 
     ``columns`` maps canonical channel names (``CHANNELS``) to arrays on
     ``time`` [s]; NaN samples are not written.  Values with COMPACT_DECIMALS
     fixed decimals per SI unit.  Metadata records: ``rig`` (the flat
     string map of ``metadata``, JSON for non-strings) and ``pipeline.logformat``
-    (``format`` = ``pipeline-derived-mcap``, ``format_version`` 1,
-    ``topic_prefix``).  Written atomically.
+    (``format`` = ``format_name``, ``format_version`` 1, ``json_keys``,
+    ``topic_prefix``, ``decimals``, and ``warnings`` / ``completeness`` when
+    given).  With ``prefix=""`` and ``format_name="pipeline-native-mcap"``
+    the file is the native layout of ``datasets/README.md`` written with
+    ``decimals=COMPACT_DECIMALS`` (what ``read_mcap_native`` reads; the
+    benchmark writes its 10-minute input log this way).  Written atomically.
     """
     import json
 
@@ -403,8 +408,12 @@ def write_derived_mcap(columns: dict[str, np.ndarray], time: np.ndarray, path: s
         else:
             record[key] = json.dumps(_clean(value), sort_keys=True, ensure_ascii=False)
             json_keys.append(key)
-    fmt = {"format": "pipeline-derived-mcap", "format_version": "1", "json_keys": json.dumps(json_keys),
+    fmt = {"format": format_name, "format_version": "1", "json_keys": json.dumps(json_keys),
            "topic_prefix": prefix, "decimals": json.dumps(COMPACT_DECIMALS, sort_keys=True)}
+    if warnings is not None:
+        fmt["warnings"] = json.dumps(list(warnings), ensure_ascii=False)
+    if completeness is not None:
+        fmt["completeness"] = completeness
 
     schemas: dict[str, Schema] = {}
     channels: list[Channel] = []

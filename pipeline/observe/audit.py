@@ -38,11 +38,12 @@ After convergence
     the 0.1 atm band the statistics are NaN.
 
 Phase lag (:func:`phase_lag`)
-    Signed delay tau [s] maximising the cross-correlation
-    c(tau) = mean_t (estimate(t) - mean) (reference(t - tau) - mean) over the
-    after-convergence window, searched over |tau| <= ``max_lag`` on the sample
-    grid (unbiased: each lag divided by its overlap), refined by a parabola
-    through the peak and its two neighbours (sub-sample).  tau > 0: the
+    Signed delay tau [s] maximising the cross-correlation coefficient
+    c(tau) = sum_t x(t) y(t - tau) / sqrt(sum x^2 sum y^2) of the mean-removed
+    estimate x and reference y over the after-convergence window (sums over
+    the samples both signals have at that lag), searched over
+    |tau| <= ``max_lag`` on the sample grid, refined by a parabola through the
+    peak and its two neighbours (sub-sample).  tau > 0: the
     estimate lags the reference; tau < 0: it leads.  The measured channels are
     low-pass filtered (Ch. III 100 Hz, Ch. IV 30 Hz second order), so an
     observer can lead them, as Ch. IV sec. 6 notes; the sign matters.  A pure
@@ -164,13 +165,15 @@ def phase_lag(time, estimate, reference, max_lag: float = DEFAULT_MAX_LAG) -> fl
         return math.nan
     size = 1 << int(math.ceil(math.log2(2 * n)))
     fx, fy, fw = np.fft.rfft(x, size), np.fft.rfft(y, size), np.fft.rfft(w, size)
-    # c[k] = sum_n x[n] y[n - k]; the pair count at lag k from the validity masks
+    # c[k] = sum_n x[n] y[n - k], normalised by the energies of both over the overlap of lag k
+    # (the Pearson coefficient per lag: exactly 1 at a pure integer delay, whatever the window)
     corr = np.fft.irfft(fx * np.conj(fy), size)
-    count = np.fft.irfft(fw * np.conj(fw), size)
+    ex = np.fft.irfft(np.fft.rfft(x * x, size) * np.conj(fw), size)  # sum_n x[n]^2 w[n - k]
+    ey = np.fft.irfft(fw * np.conj(np.fft.rfft(y * y, size)), size)  # sum_n w[n] y[n - k]^2
     lags = np.arange(-m, m + 1)
-    c = corr[lags % size]
-    cnt = np.rint(count[lags % size])
-    c = np.where(cnt > 0, c / np.maximum(cnt, 1.0), -np.inf)
+    idx = lags % size
+    denom = np.sqrt(np.clip(ex[idx], 0.0, None) * np.clip(ey[idx], 0.0, None))
+    c = np.where(denom > 0.0, corr[idx] / np.where(denom > 0.0, denom, 1.0), -np.inf)
     k = int(np.argmax(c))
     if k == 0 or k == lags.size - 1:  # peak at the search edge: no refinement
         return float(lags[k] * dt)
