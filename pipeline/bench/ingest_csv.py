@@ -12,7 +12,7 @@ Figures (each beside its baseline):
   with the comment lines skipped (the bare library call, an Arrow table).
   Best of ``repeats`` interleaved runs each (interleaving spreads machine
   noise over all three).  Criterion of the issue: within 1.5x.
-- peak memory of ``read_log`` and of the bare pyarrow call in a fresh
+- peak memory of ``read_log`` and of the bare pyarrow call, each in a fresh
   process (peak RSS minus the RSS just before the call, Linux
   ``/proc/self/status``; the peak is reset with ``clear_refs`` where the
   kernel allows), against the size of the decoded DataFrame.  Criterion of
@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["run_ingest_csv_benchmark", "write_benchmark_csv"]
+__all__ = ["format_benchmark", "run_ingest_csv_benchmark", "write_benchmark_csv"]
 
 #: 10 minutes at 1 kHz.
 FULL_ROWS = 600_000
@@ -221,8 +221,24 @@ def run_ingest_csv_benchmark(workdir: str | os.PathLike[str], scale: float = 1.0
     }
 
 
+def format_benchmark(result: dict[str, Any]) -> str:
+    """One line per figure, beside its baseline from the same run."""
+    lines = [
+        f"CSV ingest: {result['rows']} rows x {result['channels']} channels, "
+        f"{result['file_bytes'] / 1e6:.1f} MB native CSV, best of {result['repeats']}"
+    ]
+    for fig in result["figures"]:
+        value, base = fig["value"], fig["baseline"]
+        if fig["unit"] == "B":
+            text = f"{value / 1e6:8.1f} MB   vs {fig['baseline_name']} {base / 1e6:.1f} MB"
+        else:
+            text = f"{value:8.3f} s    vs {fig['baseline_name']} {base:.3f} s"
+        verdict = "" if fig["limit"] is None else f"  (limit {fig['limit']}x: {'ok' if fig['ok'] else 'OVER'})"
+        lines.append(f"  {fig['name']:45s} {text}  ratio {fig['ratio']:.2f}{verdict}")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":  # python -m pipeline.bench.ingest_csv [workdir] [scale]
-    out = run_ingest_csv_benchmark(sys.argv[1] if len(sys.argv) > 1 else "reports/bench", float(sys.argv[2]) if len(sys.argv) > 2 else 1.0)
-    for fig in out["figures"]:
-        print(f"{fig['name']:45s} {fig['value']:.4g} {fig['unit']}  vs {fig['baseline_name']} {fig['baseline']:.4g}"
-              f"  ratio {fig['ratio']:.2f}" + (f" (limit {fig['limit']})" if fig["limit"] else ""))
+    out = run_ingest_csv_benchmark(sys.argv[1] if len(sys.argv) > 1 else "reports/bench",
+                                   float(sys.argv[2]) if len(sys.argv) > 2 else 1.0)
+    print(format_benchmark(out))

@@ -34,7 +34,7 @@ editor shows it) and the column; decreasing or repeated time ->
 :class:`NotALogError`.
 
 Speed and memory: the bulk parse is ``pyarrow.csv`` (multi-threaded), fed
-16 MiB pieces of the file cut at line ends, each converted straight into one
+8 MiB pieces of the file cut at line ends, each converted straight into one
 preallocated ``(columns, rows)`` float64 block; one ``read_csv`` call on the
 whole file would hold all the text and parsed blocks at once (Arrow's pool
 peaks at ~1.6x the file size, 5x the decoded frame for our layout).  If it refuses the data, a strict
@@ -352,7 +352,11 @@ class _Columns:
             self._grow(self.rows + n)
         stop = self.rows + n
         for j, column in enumerate(table.columns):
-            self.block[j, self.rows : stop] = column.to_numpy()  # nulls -> NaN
+            row = self.block[j]
+            at = self.rows
+            for chunk in column.chunks:  # chunk by chunk: no concatenated temporary
+                row[at : at + len(chunk)] = chunk.to_numpy(zero_copy_only=False)  # nulls -> NaN
+                at += len(chunk)
             if column.null_count:
                 if self.present[j] is None:
                     self.present[j] = np.ones(self.block.shape[1], dtype=bool)
@@ -367,8 +371,8 @@ class _Columns:
 
 #: Bytes of CSV text handed to pyarrow at once.  Parsing a whole file at once
 #: holds its text and every parsed block in Arrow's pool (~1.6 x the file
-#: size); 16 MiB pieces keep that bounded at the same speed (measured here).
-_PIECE_BYTES = 16 << 20
+#: size); 8 MiB pieces keep that bounded at the same speed (measured here).
+_PIECE_BYTES = 8 << 20
 
 
 def _arrow_parse(
@@ -487,6 +491,10 @@ def _resolve_time(
     return index, unit
 
 
+def _seconds_already(unit: str) -> bool:
+    return float(to_si(1.0, unit, expect="s")) == 1.0 and float(to_si(0.0, unit, expect="s")) == 0.0
+
+
 def _is_time_unit(unit: str) -> bool:
     try:
         return parse_unit(unit).si_unit == "s"
@@ -583,7 +591,8 @@ def parse_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLik
         line = _data_line_of_row(path, data_offset, data_first_line, row, pre.encoding)
         raise CsvFormatError(path, f"line {line}, column {time_index + 1} ({names[time_index]!r}): empty time field")
     try:
-        time_s = to_si(raw_time, time_unit, expect="s")
+        # seconds already: no pass over the data (and no copy)
+        time_s = raw_time if _seconds_already(time_unit) else to_si(raw_time, time_unit, expect="s")
     except UnitError as exc:
         raise ChannelUnitError(path, f"time column {names[time_index]!r}: {exc}") from exc
     _check_time(time_s, raw_time, names[time_index], time_unit, path, data_offset, data_first_line, pre.encoding)
