@@ -13,11 +13,23 @@ Why order 5 by default: far from the ends the steady-state smoother is a
 zero-phase filter close to the continuous Wiener filter of the model,
 ``H(f) = 1 / (1 + (f/fc)^(2 order))`` with ``(2 pi fc)^(2 order) = q / (r T)``:
 a Butterworth-like response of order 2*order whose flat pass band and steep
-roll-off suit band-limited actuator motion.  On the benchmark signals of
-:mod:`pipeline.bench.differentiate` order 5 beats 3 and 4 (the sharper the
-roll-off, the less the noise above the signal band leaks in) and 6 or 7 give
-no further gain at the ends, where more states must be pinned down by the
-same data.
+roll-off suit band-limited actuator motion.  Measured on the benchmark
+signals of :mod:`pipeline.bench.differentiate` (worst of 3 noise draws,
+velocity RMS / the issue's pynumdiff figure, 0.2 s ends excluded; whole
+record in brackets):
+
+=====  ============  ===========  ===========  ============
+order  sine 0.5 Hz   sine 2 Hz    sine 5 Hz    square
+=====  ============  ===========  ===========  ============
+3      1.11 (5.69)   0.23 (1.61)  0.22 (0.85)  0.90 (1.33)
+4      0.83 (2.88)   0.17 (1.10)  0.15 (0.63)  0.87 (0.98)
+5      0.50 (1.48)   0.14 (0.34)  0.12 (0.20)  0.87 (0.90)
+6      0.84 (2.61)   0.17 (1.06)  0.11 (0.60)  0.87 (0.94)
+7      0.44 (1.02)   0.14 (0.73)  0.09 (0.48)  0.87 (0.88)
+=====  ============  ===========  ===========  ============
+
+Order 5 is the best compromise (odd orders do better than even ones here, at
+the ends above all; we have no explanation beyond the table).
 
 Tuning (``tuning="risk"``, default): the cut-off ``fc`` (equivalently ``q``)
 minimises the estimated mean-square error of the derivative asked for (SURE-like
@@ -35,8 +47,9 @@ Numerics: states scaled to ``s_i = x^(i) tau^i / sigma`` with
 ``tau = 1 / (2 pi fc)`` and ``sigma = sqrt(r)``; then the step is
 ``h = 2 pi fc T``, ``q = h`` and ``r = 1``, every covariance entry is O(h) and
 float64 is comfortable.  The covariance recursion does not depend on the data;
-it is run until it is stationary (relative change < 1e-13) and the stationary
-gains are used from there on, so the cost per sample after that is O(order^2).
+it is run until it is stationary (relative change < 1e-10, which moves the
+estimates by ~1e-8 of their size) and the stationary gains are used from
+there on, so the cost per sample after that is O(order^2).
 The filter starts diffuse: state (y_0, 0, ...), covariance 1e8 I (scaled),
 about 1e4 times the largest scaled derivative of a 15 mm actuator motion.
 
@@ -57,7 +70,7 @@ from pipeline.condition.spectrum import PositionSpectrum
 #: Diffuse initial covariance in scaled units (see module docstring).
 INITIAL_COVARIANCE = 1e8
 #: Relative change of the predicted covariance below which it is treated as stationary.
-STATIONARY_TOLERANCE = 1e-13
+STATIONARY_TOLERANCE = 1e-10
 #: Default number of states (integrator chain length).
 DEFAULT_ORDER = 5
 
@@ -151,41 +164,27 @@ def _smoother_gain(Pf, Pp_next, F, out, tmp, chol):
 
 
 @njit(cache=True)
-def _stationary_index(F, Q, r, p0, tol, n_max):
-    """First sample index from which the predicted covariance no longer changes (<= n_max)."""
-    n = F.shape[0]
-    P = np.eye(n) * p0
-    Pu = np.empty((n, n))
-    Pn = np.empty((n, n))
-    tmp = np.empty((n, n))
-    for k in range(1, n_max):
-        _update_covariance(P, r, Pu)
-        _predict_covariance(F, Pu, Q, Pn, tmp)
-        big = 0.0
-        change = 0.0
-        for i in range(n):
-            for j in range(n):
-                big = max(big, abs(Pn[i, j]))
-                change = max(change, abs(Pn[i, j] - P[i, j]))
-        P[:, :] = Pn
-        if change <= tol * big:
-            return k
-    return n_max
+def _grow(a, size):
+    b = np.empty((size, a.shape[1], a.shape[2]))
+    b[:a.shape[0]] = a
+    return b
 
 
 @njit(cache=True)
-def _rts(Y, F, Q, r, p0, k_stat):
+def _rts(Y, F, Q, r, p0, tol):
     """RTS smoother states (N, m, n) of m series Y (N, m) of finite measurements of the first state.
 
     The covariances and gains do not depend on the data, so they are computed
-    once and applied to every series.
+    once and applied to every series.  They are stored only until the predicted
+    covariance is stationary (relative change <= tol); from there on the
+    stationary gains are used (forward and backward).
     """
     N = Y.shape[0]
     S = Y.shape[1]
     n = F.shape[0]
-    m = min(k_stat + 1, N)
-    Pp = np.empty((m, n, n))
-    Pf = np.empty((m, n, n))
+    cap = min(N, 4096)
+    Pp = np.empty((cap, n, n))
+    Pf = np.empty((cap, n, n))
     xf = np.empty((N, S, n))
     tmp = np.empty((n, n))
     x = np.zeros((S, n))
@@ -194,11 +193,28 @@ def _rts(Y, F, Q, r, p0, k_stat):
         x[c, 0] = Y[0, c]
     P = np.eye(n) * p0
     Pu = np.empty((n, n))
+    Pn = np.empty((n, n))
     gain = np.zeros(n)
+    m = N  # number of stored (non-stationary) steps
+    stationary = False
     for k in range(N):
-        if k < m:
+        if not stationary:
             if k > 0:
-                _predict_covariance(F, Pu, Q, P, tmp)
+                _predict_covariance(F, Pu, Q, Pn, tmp)
+                big = 0.0
+                change = 0.0
+                for i in range(n):
+                    for j in range(n):
+                        big = max(big, abs(Pn[i, j]))
+                        change = max(change, abs(Pn[i, j] - P[i, j]))
+                P[:, :] = Pn
+                if change <= tol * big:
+                    stationary = True
+                    m = k + 1
+            if k >= Pp.shape[0]:
+                size = min(N, 2 * Pp.shape[0])
+                Pp = _grow(Pp, size)
+                Pf = _grow(Pf, size)
             Pp[k] = P
             s = P[0, 0] + r
             for i in range(n):
@@ -313,8 +329,7 @@ def rts_smooth(position: np.ndarray, sample_time: float, cutoff_hz: float, noise
     Y = p[:, None] if single else p
     y0 = Y[0].copy()
     Ys, F, Q = _scaled(Y, sample_time, cutoff_hz, noise_std, order)
-    k_stat = _stationary_index(F, Q, 1.0, INITIAL_COVARIANCE, STATIONARY_TOLERANCE, Ys.shape[0])
-    xs = _rts(np.ascontiguousarray(Ys), F, Q, 1.0, INITIAL_COVARIANCE, k_stat)
+    xs = _rts(np.ascontiguousarray(Ys), F, Q, 1.0, INITIAL_COVARIANCE, STATIONARY_TOLERANCE)
     tau = 1.0 / (2.0 * math.pi * cutoff_hz)
     states = xs * (noise_std / tau ** np.arange(order))
     states[:, :, 0] += y0

@@ -17,7 +17,7 @@ call for long windows, too slow for a search), and the risk of
 ``sum g_m^2``.  The search: even orders 2..10 (an odd order gives the same
 centre weights as the even one next to it for the derivatives asked for), for
 each a log grid of 16 half-widths from the shortest window to a quarter of the
-segment, refined between the neighbours of the best.  The risk is that of the
+segment (at most 4096), refined between the neighbours of the best.  The risk is that of the
 interior; the ends are worse (the edge fits extrapolate), so "auto" prefers
 the Kalman smoother unless SG predicts a clearly lower risk.
 """
@@ -37,6 +37,8 @@ from pipeline.condition.spectrum import PositionSpectrum
 ORDERS = (2, 4, 6, 8, 10)
 #: Half-widths per order on the coarse log grid.
 GRID_POINTS = 16
+#: Longest half-width searched (8 s windows at 1 kHz): keeps the search cheap on long records.
+MAX_HALF_WIDTH = 4096
 
 
 @njit(cache=True)
@@ -126,7 +128,7 @@ def _check(half_width: int, order: int, derivative: int) -> None:
 
 def _candidates(order: int, n_samples: int, points: int) -> np.ndarray:
     low = order // 2 + 1
-    high = max(low, (n_samples - 1) // 4)
+    high = max(low, min((n_samples - 1) // 4, MAX_HALF_WIDTH))
     return np.unique(np.round(np.geomspace(low, high, points)).astype(np.int64))
 
 

@@ -17,8 +17,8 @@ sensor model of :mod:`pipeline.emulate.sensors`).
   meet the issue's figures; 1 s records do not when the motion is at the ends
   (a 0.5 Hz square wave whose only edges are the record's first and last
   75 ms: velocity 5.9x the figure; half a period of a 0.5 Hz sine: 2.7x).  A
-  Tukey(0.5) taper fixes the first and, by its leakage, breaks the 0.5 Hz
-  sine at 10 s (0.45x -> still within, but 3 s records go to 1.5x); Hann kept.
+  Tukey(0.5) taper brings the square to 0.66x, but its leakage spoils the
+  slow sine (0.5 Hz, 3 s: 0.76x -> 1.5x of the figure); Hann is kept.
 - Noise floor ``N0``: median of ``P_k`` over the upper half of the band
   (f >= fs/4) divided by ln 2 (a periodogram bin of white noise is exponential,
   median = ln 2 times the mean).  Robust to signal in up to half of those bins.
