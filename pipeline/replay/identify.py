@@ -584,7 +584,22 @@ class _ValveData:
     info: dict[str, Any]
 
 
-def _valve_data(log: Log, rig, rig_name: str, velocity: str, cutoff: float | None, window, warnings) -> _ValveData:
+def _valve_area(log: Log, rig, source: str, what: str) -> tuple[np.ndarray, str]:
+    """Signed geometric valve area [m^2]: the commanded ``valve_area`` or the area of the measured spool."""
+    if source == "auto":
+        source = "valve_area" if log.has("valve_area") else "spool_position"
+    if source == "valve_area":
+        return _channel(log, "valve_area", what), "valve_area"
+    if source == "spool_position":
+        from pipeline.observe.offline import spool_positions_to_area
+
+        return (spool_positions_to_area(_channel(log, "spool_position", what), rig.valve),
+                "spool_to_area(spool_position)")
+    raise IdentificationError(f"valve_source must be 'auto', 'valve_area' or 'spool_position', got {source!r}")
+
+
+def _valve_data(log: Log, rig, rig_name: str, velocity: str, cutoff: float | None, window, warnings,
+                valve_source: str = "valve_area") -> _ValveData:
     what = "discharge-coefficient identification"
     t_all = log.time
     sel = _window_mask(t_all, window)
@@ -592,7 +607,7 @@ def _valve_data(log: Log, rig, rig_name: str, velocity: str, cutoff: float | Non
     t = sub.time
     dt = _uniform_time(t, what)
     x = _channel(sub, "position", what)
-    area = _channel(sub, "valve_area", what)
+    area, area_source = _valve_area(sub, rig, valve_source, what)
     pa, pb = _channel(sub, "pressure_a", what), _channel(sub, "pressure_b", what)
     if isinstance(rig, PneumaticRig):
         supply = _channel(sub, "pressure_supply", what) if sub.has("pressure_supply") else \
@@ -604,7 +619,7 @@ def _valve_data(log: Log, rig, rig_name: str, velocity: str, cutoff: float | Non
     v, _a, v_source = _motion(sub, velocity)
     fc = _sensor_cutoff(log, rig_name, cutoff, True, warnings)
     counted = t >= t[0] + (FILTER_SETTLE if fc > 0 else 0.0)
-    info = {"channels": ["position", "valve_area", "pressure_a", "pressure_b", supply_name],
+    info = {"channels": ["position", area_source, "pressure_a", "pressure_b", supply_name],
             "velocity": v_source, "time_window": [float(t[0]), float(t[-1])],
             "samples_per_chamber": int(np.count_nonzero(counted)), "sensor_filter_hz": fc,
             "initial_pressures": [float(pa[0]), float(pb[0])]}
@@ -721,6 +736,9 @@ def _fit_cd_curve(d: _ValveData, run, cd0: float, model: str, knots: Sequence[fl
         params = _parameters(["cd_curve.peak", "cd_curve.falloff_fraction"], fit.x, [1.0, 1.0], fit,
                              [None, None], [None, None], "valve_curve", warnings)
         peak, fc = fit.x
+        if peak >= 0.9999 or fc >= 1.999 or fc <= 0.0021:
+            warnings.append(f"valve_curve: the saturation law ended on a bound (peak {peak:.3g}, falloff "
+                            f"{fc:.3g}): the data do not determine the fall-off")
         curve = {"model": "saturation", "peak": float(peak), "falloff_fraction": float(fc),
                  "peak_std": params["cd_curve.peak"].std,
                  "falloff_fraction_std": params["cd_curve.falloff_fraction"].std,
@@ -756,6 +774,11 @@ def _fit_cd_curve(d: _ValveData, run, cd0: float, model: str, knots: Sequence[fl
     names = [f"cd_curve.at_{q:g}" for q in kk]
     params = _parameters(names, fit.x, np.ones(kk.size), fit, [None] * kk.size, [None] * kk.size,
                          "valve_curve", warnings)
+    at_bound = [f"{q:g}" for q, v in zip(kk, fit.x) if v <= 0.0201 or v >= 0.9999]
+    if at_bound:
+        warnings.append(f"valve_curve: Cd at opening {', '.join(at_bound)} ended on its bound (0.02 or 1): "
+                        "the observer model cannot explain the data there with a physical Cd (unmodelled "
+                        "valve behaviour near null, e.g. spool lag or dither, dominates)")
     curve = {"model": "piecewise", "knots": kk.tolist(), "values": fit.x.tolist(),
              "std": [params[nm].std for nm in names], "support_samples": support[keep].tolist(),
              "formula": "Cd(f) linear between knots, constant outside, f = |A|/A_max"}
@@ -1211,7 +1234,8 @@ def identify(log: Log | str | os.PathLike, rig=None, *, what: Iterable[str] | st
              cd_curve: str = "saturation", knots: Sequence[float] = DEFAULT_KNOTS, min_support: int = 200,
              velocity: str = "auto", sensor_cutoff_hz: float | None = None,
              window: tuple[float | None, float | None] | None = None, min_speed: float = 0.02,
-             catalyst_window: tuple[float, float] = (0.05, 0.3)) -> IdentificationResult:
+             catalyst_window: tuple[float, float] = (0.05, 0.3),
+             valve_source: str = "valve_area") -> IdentificationResult:
     """Fit the parameters the observers depend on from a log with pressure sensors (module docstring).
 
     Args:
@@ -1230,6 +1254,9 @@ def identify(log: Log | str | os.PathLike, rig=None, *, what: Iterable[str] | st
         window: (start, end) [s] of the valve and friction fits; None = the whole log.
         min_speed: [m/s] slowest motion used for friction (Coulomb friction is undefined at rest).
         catalyst_window: (before opening, after closing) [s] of each catalyst fit window.
+        valve_source: the valve input of the observer model: "valve_area" (the commanded area,
+            what the on-board observer used), "spool_position" (the area of the measured spool)
+            or "auto" (valve_area if logged).  Fit with the input the observer will be run with.
 
     Returns an :class:`IdentificationResult`.  Raises :class:`IdentificationError`
     when the log lacks what an item needs.
@@ -1243,7 +1270,7 @@ def identify(log: Log | str | os.PathLike, rig=None, *, what: Iterable[str] | st
     curves: dict[str, Any] = {}
     valve_items = {"discharge_coefficient", "discharge_coefficient_curve", "spool_lag"} & set(items)
     if valve_items:
-        d = _valve_data(log_obj, rig_obj, rig_name, velocity, sensor_cutoff_hz, window, warnings)
+        d = _valve_data(log_obj, rig_obj, rig_name, velocity, sensor_cutoff_hz, window, warnings, valve_source)
         run = _observer_model(d)
         nominal_cd = rig_obj.valve.discharge_coefficient
         p_cd, g_cd, fit_cd = _fit_constant_cd(d, run, nominal_cd, warnings)
@@ -1279,7 +1306,7 @@ def identify(log: Log | str | os.PathLike, rig=None, *, what: Iterable[str] | st
         groups.append(g_c)
     options = {"what": items, "cd_curve": cd_curve, "knots": list(knots), "min_support": min_support,
                "velocity": velocity, "sensor_cutoff_hz": sensor_cutoff_hz, "window": window,
-               "min_speed": min_speed, "catalyst_window": list(catalyst_window)}
+               "min_speed": min_speed, "catalyst_window": list(catalyst_window), "valve_source": valve_source}
     kind = "pneumatic" if isinstance(rig_obj, PneumaticRig) else "chemofluidic"
     return IdentificationResult(rig=rig_name, kind=kind, log=log_name, parameters=params, groups=groups,
                                 curves=curves, warnings=warnings, options=options,
@@ -1398,7 +1425,7 @@ def identify_to_file(log: Log | str | os.PathLike, path: str | os.PathLike, rig=
 # --------------------------------------------------------------------------------------------
 
 def _observer_errors(log: Log, rig, velocity: str, initial_pressure, settle: float,
-                     observers: Sequence[str] = ("energy",)) -> dict[str, Any]:
+                     observers: Sequence[str] = ("energy",), valve_source: str = "valve_area") -> dict[str, Any]:
     """Observers on ``log`` with ``rig``: error after convergence per chamber against truth and measured.
 
     ``observers``: "energy" (Ch. III eq. 4 / Ch. IV eq. 22; depends on Cd) and,
@@ -1414,7 +1441,7 @@ def _observer_errors(log: Log, rig, velocity: str, initial_pressure, settle: flo
     t = log.time
     x = _channel(log, "position", "observer evaluation")
     v, a, v_source = _motion(log, velocity)
-    area = _channel(log, "valve_area", "observer evaluation")
+    area, _src = _valve_area(log, rig, valve_source, "observer evaluation")
     estimates: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     if isinstance(rig, PneumaticRig):
         supply = log.channel("pressure_supply") if log.has("pressure_supply") else rig.supply_pressure
@@ -1453,7 +1480,7 @@ def observer_error_before_after(log_with_sensors: Log | str | os.PathLike | None
                                 rig=None, params_file: str | os.PathLike | None = None, *,
                                 what: Iterable[str] | str | None = ("discharge_coefficient",),
                                 velocity: str = "auto", initial_pressure=None, settle: float = 0.5,
-                                observers: Sequence[str] = ("energy",),
+                                observers: Sequence[str] = ("energy",), valve_source: str = "valve_area",
                                 **identify_options: Any) -> dict[str, Any]:
     """The energy observer's error after convergence with the nominal rig and with identified parameters.
 
@@ -1475,7 +1502,8 @@ def observer_error_before_after(log_with_sensors: Log | str | os.PathLike | None
     if log_with_sensors is not None:
         fit_log, _ = _as_log(log_with_sensors)
         rig_obj, rig_name = _as_rig(rig, fit_log)
-        result = identify(fit_log, rig_obj, what=what, velocity=velocity, **identify_options)
+        result = identify(fit_log, rig_obj, what=what, velocity=velocity, valve_source=valve_source,
+                          **identify_options)
         if params_file is None:
             raise IdentificationError("params_file: where to write the identified rig file")
         base = rig if isinstance(rig, (str, os.PathLike)) else (fit_log.metadata.get("rig") or rig_obj.name)
@@ -1490,8 +1518,8 @@ def observer_error_before_after(log_with_sensors: Log | str | os.PathLike | None
     for item in held:
         h_log, h_name = _as_log(item)
         before_rig = _as_rig(rig, h_log)[0]
-        before = _observer_errors(h_log, before_rig, velocity, initial_pressure, settle, observers)
-        after = _observer_errors(h_log, after_rig, velocity, initial_pressure, settle, observers)
+        before = _observer_errors(h_log, before_rig, velocity, initial_pressure, settle, observers, valve_source)
+        after = _observer_errors(h_log, after_rig, velocity, initial_pressure, settle, observers, valve_source)
         row: dict[str, Any] = {"log": h_name, "before": before, "after": after}
         for ref in ("truth", "measured"):
             if ref in before:
@@ -1570,6 +1598,18 @@ SHIPPED_PLAN: dict[str, dict[str, Any]] = {
         "held_out": ["chemo_sine_0p5hz_sensors", "chemo_sine_1hz_sensors", "chemo_sine_2hz_sensors",
                      "chemo_square_0p5hz_sensors", "chemo_sine_0p5hz_observer", "chemo_sine_1hz_observer",
                      "chemo_sine_2hz_observer", "chemo_square_0p5hz_observer"]},
+    "pneumatic_pairs": {
+        "pairs": [("pneu_sine_0p25hz_sensors", ["pneu_sine_0p25hz_observer"]),
+                  ("pneu_sine_0p5hz_sensors", ["pneu_sine_0p5hz_observer"]),
+                  ("pneu_sine_2p5hz_sensors", ["pneu_sine_2p5hz_observer"]),
+                  ("pneu_square_0p5hz_sensors", ["pneu_square_0p5hz_observer"])],
+        "what": ("discharge_coefficient",), "evaluate": "observer"},
+    "chemofluidic_pairs": {
+        "pairs": [("chemo_sine_0p5hz_sensors", ["chemo_sine_0p5hz_observer"]),
+                  ("chemo_sine_1hz_sensors", ["chemo_sine_1hz_observer"]),
+                  ("chemo_sine_2hz_sensors", ["chemo_sine_2hz_observer"]),
+                  ("chemo_square_0p5hz_sensors", ["chemo_square_0p5hz_observer"])],
+        "what": ("discharge_coefficient",), "evaluate": "observer"},
     "vessel_catalyst": {
         "fit": "ch2_vessel_open_3s", "what": ("catalyst_area",), "evaluate": "catalyst",
         "held_out": ["ch2_vessel_open_1s", "ch2_vessel_open_2s", "ch2_vessel_open_3s", "ch2_vessel_open_4s",
@@ -1590,30 +1630,37 @@ def shipped_datasets_before_after(datasets_dir: str | os.PathLike = "datasets",
                                   out_dir: str | os.PathLike = "identified", *,
                                   plan: Mapping[str, Mapping[str, Any]] | None = None,
                                   velocity: str = "auto") -> dict[str, Any]:
-    """Run :data:`SHIPPED_PLAN`: identify on one shipped log, write ``out_dir/<case>.toml``, evaluate held-out logs.
+    """Run :data:`SHIPPED_PLAN`: identify on shipped logs, write ``out_dir/<case>[_<fit>].toml``, evaluate held-out logs.
 
-    Observer cases report the energy observer (and, pneumatic, the force-error
-    observer) from atmospheric pressure, before (nominal rig) and after (the
-    file); catalyst cases the catalyst-fed volume model's NRMSE and max error.
-    Returns {case: {"fit", "values", "params_file", "warnings", "held_out": rows}}.
+    A case has one ``fit`` log and its ``held_out`` logs, or ``pairs`` of
+    (sensors log to fit, logs to evaluate): the sensors/observer pairs of the
+    same experiment.  Observer cases report the energy observer (and, for the
+    pneumatic single-fit case, the force-error observer) from atmospheric
+    pressure, before (nominal rig) and after (the file); catalyst cases the
+    catalyst-fed volume model's NRMSE and max error.
+    Returns {case: {"fits": [{"fit", "values", "params_file", "warnings", "held_out": rows}]}}.
     """
     directory = Path(datasets_dir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     report: dict[str, Any] = {}
     for case, spec in (plan or SHIPPED_PLAN).items():
-        fit_path = directory / f"{spec['fit']}.mcap"
-        held = [directory / f"{name}.mcap" for name in spec["held_out"]]
-        params_file = out / f"{case}.toml"
-        if spec["evaluate"] == "observer":
-            observers = ("energy", "force_error") if case.startswith("pneumatic") else ("energy",)
-            res = observer_error_before_after(fit_path, held, None, params_file, what=spec["what"],
-                                              velocity=velocity, observers=observers)
-        else:
-            res = catalyst_model_error_before_after(fit_path, held, None, params_file, what=spec["what"])
-        identified = res["identified"] or {}
-        report[case] = {"fit": spec["fit"], "what": list(spec["what"]), "params_file": str(params_file),
-                        "values": {k: {"value": v["value"], "std": v["std"], "nominal": v["nominal"]}
-                                   for k, v in identified.get("parameters", {}).items()},
-                        "warnings": identified.get("warnings", []), "held_out": res["held_out"]}
+        pairs = spec.get("pairs") or [(spec["fit"], spec["held_out"])]
+        fits = []
+        for fit_name, held_names in pairs:
+            fit_path = directory / f"{fit_name}.mcap"
+            held = [directory / f"{name}.mcap" for name in held_names]
+            params_file = out / (f"{case}.toml" if "pairs" not in spec else f"{case}_{fit_name}.toml")
+            if spec["evaluate"] == "observer":
+                observers = ("energy", "force_error") if case == "pneumatic_observer" else ("energy",)
+                res = observer_error_before_after(fit_path, held, None, params_file, what=spec["what"],
+                                                  velocity=velocity, observers=observers)
+            else:
+                res = catalyst_model_error_before_after(fit_path, held, None, params_file, what=spec["what"])
+            identified = res["identified"] or {}
+            fits.append({"fit": fit_name, "what": list(spec["what"]), "params_file": str(params_file),
+                         "values": {k: {"value": v["value"], "std": v["std"], "nominal": v["nominal"]}
+                                    for k, v in identified.get("parameters", {}).items()},
+                         "warnings": identified.get("warnings", []), "held_out": res["held_out"]})
+        report[case] = {"fits": fits}
     return report

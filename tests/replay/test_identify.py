@@ -279,3 +279,17 @@ def test_identify_to_file_from_a_shipped_log_is_json_ready(tmp_path):
                                                                        rel=1e-5)
     text = json.dumps(result.to_dict())
     assert "valve.discharge_coefficient" in text and result.groups[0].data["velocity"]
+
+
+def test_sensors_partner_brings_the_sensorless_run_within_the_claim(tmp_path):
+    """Identify Cd on pneu_sine_0p5hz_sensors, run the energy observer on pneu_sine_0p5hz_observer (a
+    different seed: its own scatter and noise) from 101.3 kPa: the dissertation's +/-0.6 atm holds after,
+    not before (the rig's 0.7 is the average over the opening; a 0.5 Hz run lives at small openings)."""
+    claim = 0.6 * 101325.0
+    out = observer_error_before_after(DATASETS / "pneu_sine_0p5hz_sensors.mcap",
+                                      DATASETS / "pneu_sine_0p5hz_observer.mcap", None, tmp_path / "p.toml",
+                                      initial_pressure=101325.0)
+    row = out["held_out"][0]
+    assert row["before"]["truth"]["max_error"] > claim
+    assert row["after"]["truth"]["max_error"] < claim
+    assert "measured" not in row["before"]  # a sensorless run: only the truth channels say how good it is
