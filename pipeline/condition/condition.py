@@ -95,6 +95,14 @@ def condition(log: Log, rate: float | None = None, derivative_method: str | None
     condition_record: dict[str, Any] = dict(metadata["condition"])
     warnings = list(out.warnings)
     if derivative_method is not None:
+        native = log.time[np.isfinite(log.channel("position"))]
+        grid_rate = float(condition_record["resample"]["rate_hz"])
+        if native.size > 2:
+            native_rate = 1.0 / float(np.median(np.diff(native)))
+            if abs(native_rate - grid_rate) > 1e-3 * grid_rate:
+                warnings.append(
+                    f"condition: position logged at {native_rate:.6g} Hz, resampled to {grid_rate:.6g} Hz; the "
+                    "interpolation colours its noise, so the derivative tuning (white-noise floor) smooths too little")
         time = out.time
         position = out.channel("position")
         dt = 1.0 / float(condition_record["resample"]["rate_hz"])

@@ -34,6 +34,11 @@
     or time steps longer than 1.5 sample times) split the data into segments
     estimated independently; the gaps stay NaN.
 
+The tuning assumes the position noise is white (potentiometer noise plus
+ADC quantisation).  Estimate at the logged rate: a position resampled to
+another rate has coloured noise (interpolation is a low-pass), the floor read
+above fs/4 is then too low and the estimate is smoothed too little.
+
 Units: SI (position m, time s, velocity m/s, acceleration m/s^2); the
 functions work in any consistent units.
 """

@@ -17,9 +17,15 @@ call for long windows, too slow for a search), and the risk of
 ``sum g_m^2``.  The search: even orders 2..10 (an odd order gives the same
 centre weights as the even one next to it for the derivatives asked for), for
 each a log grid of 16 half-widths from the shortest window to a quarter of the
-segment (at most 4096), refined between the neighbours of the best.  The risk is that of the
-interior; the ends are worse (the edge fits extrapolate), so "auto" prefers
-the Kalman smoother unless SG predicts a clearly lower risk.
+segment (at most 4096), refined between the neighbours of the best.  The
+risk is that of the interior; how the edge fits do is judged by "auto" on a
+surrogate (:mod:`pipeline.condition.derivatives`).
+
+Note: ``scipy.signal.savgol_coeffs`` / ``savgol_filter`` (scipy 1.17) lose
+their digits for high orders and long windows (unscaled abscissa): order 10
+over 81 samples already gives 68% error on an exact degree-10 polynomial, a
+2001-sample window of order 10 returns zeros.  The normal equations in the
+scaled abscissa here are exact to ~1e-10 on polynomials (tests).
 """
 
 from __future__ import annotations

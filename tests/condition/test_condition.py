@@ -109,3 +109,11 @@ def test_missing_position_and_bad_method():
     assert "pressure_a" in out.data.columns
     with pytest.raises(MethodError):
         condition(log, derivative_method="magic")
+
+
+def test_resampling_the_position_to_another_rate_is_flagged():
+    log, _, _, _ = _rig_log()
+    out = condition(log, rate=500.0)
+    assert out.metadata["condition"]["resample"]["rate_hz"] == 500.0
+    assert any("resampled to 500 Hz" in w for w in out.warnings)
+    assert not any("resampled" in w for w in condition(log).warnings)
