@@ -411,20 +411,21 @@ def find_chunk_record(buf, start, remaining_after_buf):
     A Chunk body is start_time u64, end_time u64, uncompressed_size u64,
     uncompressed_crc u32, compression (u32 length + "", "lz4" or "zstd"),
     records length u64, records.  The candidate must satisfy: record length ==
-    36 + len(compression) + records length (the mcap writers never pad),
+    40 + len(compression) + records length (the mcap writers never pad),
     start_time <= end_time, a plausible uncompressed size, and the record must
     end within the file (``remaining_after_buf`` bytes follow ``buf``).
 
     Returns:
-        The offset, or -1 if none starts in ``buf[start : len(buf) - 53]``
-        (a candidate needs 53 header bytes in ``buf``; the caller overlaps windows).
+        The offset, or -1 if none starts in ``buf[start : len(buf) - 49]``
+        (a candidate needs its 49 + len(compression) header bytes in ``buf``;
+        the caller overlaps windows).
     """
     n = buf.size
-    for i in range(start, n - 53):
+    for i in range(start, n - 49):
         if buf[i] != OP_CHUNK:
             continue
         length, high = _u64_parts(buf, i + 1)
-        if high or length < 36:
+        if high or length < 40:
             continue
         clen = _u32(buf, i + 37)
         if clen == 0:
@@ -440,7 +441,7 @@ def find_chunk_record(buf, start, remaining_after_buf):
         if i + 49 + clen > n:
             continue
         data_len, high2 = _u64_parts(buf, i + 41 + clen)
-        if high2 or length != 36 + clen + data_len:
+        if high2 or length != 40 + clen + data_len:
             continue
         t0, h0 = _u64_parts(buf, i + 9)
         t1, h1 = _u64_parts(buf, i + 17)

@@ -280,6 +280,10 @@ class _McapFile:
 
     # -- io
     def _read(self, pos: int, n: int) -> bytes:
+        """Up to ``n`` bytes at ``pos`` (never more than the file holds: lengths may be damaged)."""
+        n = min(n, self.size - pos)
+        if n <= 0:
+            return b""
         self.fh.seek(pos)
         return self.fh.read(n)
 
@@ -330,7 +334,6 @@ class _McapFile:
                 if in_summary:
                     self.warnings.append(f"summary section damaged at byte {pos} (record opcode 0x{op:02x}); "
                                          "the rest of it is ignored (the data section was complete)")
-                    self.corrupt.append("summary section damaged")
                     return
                 new = self._resync(pos, f"invalid record opcode 0x{op:02x} at byte {pos}")
                 if new is None:
@@ -361,9 +364,11 @@ class _McapFile:
                     if op == K.OP_SCHEMA:
                         sid, schema = _parse_schema(body)
                         self.summary_schemas[sid] = schema
+                        self._cross_check("schema", sid, self.schemas.get(sid), schema)
                     elif op == K.OP_CHANNEL:
                         cid, ch = _parse_channel(body)
                         self.summary_channels[cid] = ch
+                        self._cross_check("channel", cid, self.channels.get(cid), ch)
                 except _Malformed:
                     self.warnings.append(f"summary record at byte {pos} is malformed; ignored")
                 pos = end
@@ -431,8 +436,10 @@ class _McapFile:
                     b = _Body(body)
                     name = b.string()
                     self.records[name] = b.string_map()
-                elif op == K.OP_FOOTER:  # a footer without DataEnd: the data section ended oddly
-                    self.warnings.append(f"footer at byte {pos} without a DataEnd record")
+                elif op == K.OP_FOOTER:  # a footer without DataEnd: records are missing
+                    self.corrupt.append(f"footer at byte {pos} without a DataEnd record")
+                    self.warnings.append(f"footer at byte {pos} without a DataEnd record: the data section "
+                                         "is damaged (records may be missing)")
                     self._footer(pos, body, None, 0)
                     return
             except _Malformed:
@@ -466,6 +473,13 @@ class _McapFile:
         if end + 8 < self.size:
             self.warnings.append(f"{self.size - end - 8} bytes after the end magic ignored")
 
+    def _cross_check(self, kind: str, ident: int, data_copy: Any, summary_copy: Any) -> None:
+        """The summary repeats schema and channel records: a difference means damage."""
+        if data_copy is not None and data_copy != summary_copy:
+            self.corrupt.append(f"{kind} {ident} differs between data section and summary")
+            self.warnings.append(f"the {kind} record of id {ident} differs between the data section and the "
+                                 "summary section: one of them is damaged (the data-section copy was used)")
+
     def _cut(self, pos: int, where: str) -> None:
         """The file ends at ``pos`` before its end (a truncation)."""
         note = {"data": "", "summary": "; the data section was complete (DataEnd seen), only the summary/footer is missing",
@@ -497,7 +511,7 @@ class _McapFile:
         elif hdr.compression == "zstd":
             raw, error = _zstd(data, hdr.usize, partial)
         elif hdr.compression == "lz4":
-            raw, error = _lz4(data, partial)
+            raw, error = _lz4(data, hdr.usize, partial)
         else:
             raw, error = None, f"unsupported compression {hdr.compression!r}"
         if raw is not None and not partial:
@@ -531,7 +545,7 @@ class _McapFile:
         try:
             hdr = _parse_chunk_header(body)
         except _Malformed:
-            # the cut is inside the chunk header (<= 36 + 4 + "zstd" + 8 bytes): nothing of it is readable
+            # the cut is inside the chunk header (40 + len(compression) + 8 bytes): nothing of it is readable
             if len(body) < 64:
                 self._cut(pos + 9 + len(body), "data")
                 self.segments.append(_Segment(False, None, None, f"chunk at byte {pos}: cut in its header", True))
@@ -718,6 +732,8 @@ class _McapFile:
                 decodable_topics += 1
             outs.extend(got)
             self.warnings.extend(dec.warnings)
+            if dec.counts.bad and not isinstance(dec, _Unsupported):
+                self.corrupt.append(f"topic {dec.topic!r}: undecodable messages")
         if self.n_messages == 0:
             self._raise_no_messages()
         if decode_errors:
@@ -881,29 +897,48 @@ def _seconds(ns: np.ndarray, origin: int) -> np.ndarray:
     return out
 
 
+#: Largest decompressed chunk accepted [bytes]: a damaged size field must not
+#: make us allocate more (real chunks are ~1 MiB; the mcap default is 1 MiB).
+MAX_CHUNK_BYTES = 1 << 31
+
+
 def _zstd(data: memoryview, usize: int, partial: bool) -> tuple[bytes | None, str]:
     import zstandard
 
     try:
-        if not partial:
-            return zstandard.ZstdDecompressor().decompress(data, max_output_size=max(usize, 1)), ""
-        dobj = zstandard.ZstdDecompressor().decompressobj()
-        return dobj.decompress(bytes(data)), ""
+        declared = zstandard.frame_content_size(data) if len(data) >= 18 or not partial else -1
     except zstandard.ZstdError as exc:
-        if partial:
-            return b"", ""
-        return None, f"zstd: {exc}"
-
-
-def _lz4(data: memoryview, partial: bool) -> tuple[bytes | None, str]:
-    import lz4.frame
-
+        return (b"", "") if partial else (None, f"zstd: {exc}")
+    if declared > MAX_CHUNK_BYTES or (declared >= 0 and declared != usize and not partial):
+        return (b"", "") if partial else (None, f"zstd frame says {declared} bytes, chunk header {usize}")
     try:
         if not partial:
-            return lz4.frame.decompress(bytes(data)), ""
-        dec = lz4.frame.LZ4FrameDecompressor()
-        return dec.decompress(bytes(data)), ""
-    except RuntimeError as exc:
+            return zstandard.ZstdDecompressor().decompress(data, max_output_size=min(max(usize, 1), MAX_CHUNK_BYTES)), ""
+        dobj = zstandard.ZstdDecompressor().decompressobj()
+        return dobj.decompress(bytes(data)), ""
+    except (zstandard.ZstdError, MemoryError) as exc:
         if partial:
             return b"", ""
-        return None, f"lz4: {exc}"
+        return None, f"zstd: {exc or type(exc).__name__}"
+
+
+def _lz4(data: memoryview, usize: int, partial: bool) -> tuple[bytes | None, str]:
+    import lz4.frame
+
+    limit = min(usize, MAX_CHUNK_BYTES) if 0 < usize else MAX_CHUNK_BYTES
+    try:
+        if not partial:
+            info = lz4.frame.get_frame_info(bytes(data[:32]))
+            if info.get("content_size", 0) > limit:
+                return None, f"lz4 frame says {info['content_size']} bytes, chunk header {usize}"
+            dec = lz4.frame.LZ4FrameDecompressor()
+            out = dec.decompress(bytes(data), max_length=limit + 1)
+            if not dec.eof:
+                return None, "lz4: frame incomplete or longer than the chunk header says"
+            return out, ""
+        dec = lz4.frame.LZ4FrameDecompressor()
+        return dec.decompress(bytes(data), max_length=limit), ""
+    except (RuntimeError, MemoryError, ValueError) as exc:
+        if partial:
+            return b"", ""
+        return None, f"lz4: {exc or type(exc).__name__}"
