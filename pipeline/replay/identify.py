@@ -21,7 +21,13 @@
   conditioning filter (2nd-order Butterworth, 100 Hz Ch. III choice, 30 Hz
   Ch. IV text) applied to the prediction, so the filter's ~2 ms (100 Hz) or
   7.5 ms (30 Hz) group delay does not bias Cd.  The constant Cd goes into the
-  rig file (the observer uses one number).
+  rig file (the observer uses one number).  The valve input is the commanded
+  ``valve_area`` by default or the area of the measured spool
+  (``valve_source="spool_position"``): fit with the input the observer will use.
+  The best constant depends on the motion (a slow run lives at small openings,
+  where the valve's Cd falls and the spool dynamics act: 0.35 at 0.25 Hz,
+  0.68 at 2 Hz on the emulated Festo rig): identify on a run like the
+  sensorless one (docs/IDENTIFICATION.md).
 * **Cd as a function of the opening** (``"discharge_coefficient_curve"``):
   Cd(f), f = |A|/A_max, either exponential saturation
   Cd_peak (1 - exp(-f/f_c)) (``cd_curve="saturation"``) or piecewise linear
@@ -30,6 +36,7 @@
   the data hold at least ``min_support`` samples of opening near it (hat-function
   weight); others are dropped with a warning.  The curve is reported (and
   written as a comment): the observer and the rig format carry a constant Cd only.
+  Knots or law parameters that end on their bounds are flagged.
 * **Spool lag** (``"spool_lag"``): a first-order lag tau on the commanded area,
   fitted jointly with a constant Cd (the commanded area leads the spool; the
   MPYE's internal loop is not modelled by the observer).  Reported with the Cd
@@ -354,8 +361,7 @@ def _motion(log: Log, method: str) -> tuple[np.ndarray, np.ndarray, str]:
     return v, a, "estimate_derivatives(position, 'auto') (zero-lag)"
 
 
-def _sensor_cutoff(log: Log, rig_name: str, override: float | None, chamber: bool,
-                   warnings: list[str]) -> float:
+def _sensor_cutoff(log: Log, rig_name: str, override: float | None, warnings: list[str]) -> float:
     """Cut-off [Hz] of the pressure transducers' conditioning filter (0: none)."""
     if override is not None:
         return float(override)
@@ -617,7 +623,7 @@ def _valve_data(log: Log, rig, rig_name: str, velocity: str, cutoff: float | Non
         supply = _channel(sub, "pressure_reservoir", what)
         supply_name = "pressure_reservoir"
     v, _a, v_source = _motion(sub, velocity)
-    fc = _sensor_cutoff(log, rig_name, cutoff, True, warnings)
+    fc = _sensor_cutoff(log, rig_name, cutoff, warnings)
     counted = t >= t[0] + (FILTER_SETTLE if fc > 0 else 0.0)
     info = {"channels": ["position", area_source, "pressure_a", "pressure_b", supply_name],
             "velocity": v_source, "time_window": [float(t[0]), float(t[-1])],
@@ -801,7 +807,7 @@ def _fit_friction(log: Log, rig, rig_name: str, velocity: str, cutoff: float | N
     x = _channel(sub, "position", what)
     pa, pb = _channel(sub, "pressure_a", what), _channel(sub, "pressure_b", what)
     v, a, v_source = _motion(sub, velocity)
-    fc = _sensor_cutoff(log, rig_name, cutoff, True, warnings)
+    fc = _sensor_cutoff(log, rig_name, cutoff, warnings)
     cyl = rig.cylinder
     force = pneumatic_force(pa, pb, rig.atmospheric_pressure, cyl)  # already filtered by the transducers
     s_a, s_v, s_sgn = (sensor_filter(q, dt, fc) for q in (a, v, np.sign(v)))
@@ -1027,7 +1033,7 @@ def _volume_data(log: Log, rig: ChemofluidicRig, rig_name: str, cutoff: float | 
                                   "or reservoir (pressure_reservoir, valve_area) log with inlet_valve")
     delay = int(round(rig.propellant.transport_delay / dt))
     inlet = np.concatenate([np.zeros(delay), inlet_raw])[:n] if delay > 0 else inlet_raw.copy()
-    fc = _sensor_cutoff(log, rig_name, cutoff, False, warnings)
+    fc = _sensor_cutoff(log, rig_name, cutoff, warnings)
     info = {"channels": channels, "model_volume": kind, "transport_delay_samples": delay, "sensor_filter_hz": fc}
     return _VolumeData(kind, t, dt, measured, inlet, inlet_raw, tank, volume, volume_rate, port_area,
                        port_pressure, port_cd_key, fc, info)
@@ -1093,7 +1099,8 @@ def simulate_catalyst_volume(d: _VolumeData, rig: ChemofluidicRig, window: slice
 _CATALYST_FIELDS = {"catalyst_area": "propellant.catalyst_area",
                     "catalyst_heat_loss": "propellant.catalyst_heat_loss",
                     "catalyst_temperature": "propellant.catalyst_temperature"}
-_CATALYST_BOUNDS = {"catalyst_area": (0.05, 20.0), "catalyst_heat_loss": (0.0, None),
+#: Bounds of the fitted variables: A_cat as a factor of the rig value, k_cat itself, T_cat [K].
+_CATALYST_BOUNDS = {"catalyst_area": (0.05, 20.0), "catalyst_heat_loss": (0.0, 0.95),
                     "catalyst_temperature": (250.0, 1000.0)}
 
 
@@ -1152,15 +1159,8 @@ def _fit_catalyst(log: Log, rig: ChemofluidicRig, rig_name: str, items: list[str
     names = [k for k in ("catalyst_area", "catalyst_heat_loss", "catalyst_temperature") if k in items]
     fun, sc = make_fun(names)
     x0 = np.array([nominal[k] / scale[k] for k in names])
-    lower, upper = [], []
-    for k in names:
-        lo, hi = _CATALYST_BOUNDS[k]
-        if k == "catalyst_heat_loss":
-            lower.append(0.0)
-            upper.append(0.95)
-        else:
-            lower.append(lo if k != "catalyst_area" else lo)
-            upper.append(hi)
+    lower = [_CATALYST_BOUNDS[k][0] for k in names]
+    upper = [_CATALYST_BOUNDS[k][1] for k in names]
     seg = [int(np.count_nonzero(c)) for c in counted]
     fit = _least_squares(fun, x0, lower, upper, seg, x_nominal=x0)
     values = fit.x * sc
@@ -1318,10 +1318,9 @@ def identify(log: Log | str | os.PathLike, rig=None, *, what: Iterable[str] | st
 # --------------------------------------------------------------------------------------------
 
 #: Units written for each rig key (pint syntax, as the packaged rig files).
-_FILE_UNITS = {"valve.discharge_coefficient": ("", 1.0), "load.viscous_friction": ("N*s/m", 1.0),
-               "load.coulomb_friction": ("N", 1.0), "load.mass": ("kg", 1.0),
-               "propellant.catalyst_area": ("m^2", 1.0), "propellant.catalyst_heat_loss": ("", 1.0),
-               "propellant.catalyst_temperature": ("K", 1.0)}
+_FILE_UNITS = {"valve.discharge_coefficient": "", "load.viscous_friction": "N*s/m",
+               "load.coulomb_friction": "N", "load.mass": "kg", "propellant.catalyst_area": "m^2",
+               "propellant.catalyst_heat_loss": "", "propellant.catalyst_temperature": "K"}
 _LIMITS = {"valve.discharge_coefficient": (1e-6, 1.0), "propellant.catalyst_heat_loss": (0.0, 0.999),
            "load.viscous_friction": (0.0, None), "load.coulomb_friction": (0.0, None)}
 
@@ -1360,7 +1359,7 @@ def write_params(result: IdentificationResult, base_rig_name: str | os.PathLike,
         if not p.rig_key:
             continue
         section, key = p.rig_key.split(".")
-        unit, _ = _FILE_UNITS.get(p.rig_key, ("", 1.0))
+        unit = _FILE_UNITS.get(p.rig_key, "")
         value = p.value
         note = ""
         lo, hi = _LIMITS.get(p.rig_key, (None, None))
