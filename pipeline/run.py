@@ -246,7 +246,7 @@ def _pair(path: Path, log: Log, tracking: dict[str, Any] | None, settings: dict[
                 "partner_file": str(other)}
     sens, obs = (tracking, ptrack) if mode == "sensors" else (ptrack, tracking)
     out = compare_pair(sens, obs)
-    out.update(partner_file=str(other), partner_sha256=plog.metadata.get("sha256"), partner_mode=pmode)
+    out.update(partner_file=str(other.resolve()), partner_sha256=plog.metadata.get("sha256"), partner_mode=pmode)
     return out
 
 
@@ -271,6 +271,66 @@ def _clean(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     return str(value)
+
+
+# ------------------------------------------------------------------------------------------- schema check
+
+#: Top-level keys of summary.json and their JSON types (docs/SUMMARY_SCHEMA.md).
+SUMMARY_KEYS: dict[str, tuple[type, ...]] = {
+    "schema_version": (str,), "software_version": (str,), "status": (int,), "status_text": (str,),
+    "source": (dict,), "rig": (dict,), "experiment": (dict,), "completeness": (str,), "warnings": (list,),
+    "options": (dict,), "parameters": (dict,), "conditioning": (dict, type(None)), "metrics": (dict,),
+    "criteria_config": (dict,), "criteria": (list,), "outputs": (dict,), "timings": (dict,),
+}
+_CRITERION_KEYS = ("name", "claim", "source", "value", "threshold", "unit", "passed", "status")
+
+
+def validate_summary(summary: dict[str, Any]) -> None:
+    """Check ``summary`` against the documented layout (docs/SUMMARY_SCHEMA.md); raise BadInputError naming the key."""
+    import json
+
+    def fail(key: str, why: str) -> None:
+        raise BadInputError(f"summary.json: {key}: {why}")
+
+    if not isinstance(summary, dict):
+        fail("<root>", "not an object")
+    for key, types in SUMMARY_KEYS.items():
+        if key not in summary:
+            fail(key, "missing")
+        if not isinstance(summary[key], types) or (types == (int,) and isinstance(summary[key], bool)):
+            fail(key, f"has type {type(summary[key]).__name__}, expected {'/'.join(t.__name__ for t in types)}")
+    if summary["schema_version"].split(".")[0] != SCHEMA_VERSION.split(".")[0]:
+        fail("schema_version", f"{summary['schema_version']!r} is not version {SCHEMA_VERSION.split('.')[0]}.x")
+    if summary["status"] not in (0, 1):
+        fail("status", f"{summary['status']!r} is not 0 or 1")
+    if summary["completeness"] not in ("complete", "truncated", "corrupt"):
+        fail("completeness", f"{summary['completeness']!r}")
+    for key in ("file", "name", "sha256", "bytes"):
+        if key not in summary["source"]:
+            fail(f"source.{key}", "missing")
+    if summary["rig"].get("kind") not in ("pneumatic", "chemofluidic") or not summary["rig"].get("name"):
+        fail("rig", "needs name and kind (pneumatic / chemofluidic)")
+    for key in ("name", "kind", "mode", "figures", "settings"):
+        if key not in summary["experiment"]:
+            fail(f"experiment.{key}", "missing")
+    if not all(isinstance(w, str) for w in summary["warnings"]):
+        fail("warnings", "entries must be strings")
+    for i, entry in enumerate(summary["criteria"]):
+        for key in _CRITERION_KEYS:
+            if key not in entry:
+                fail(f"criteria[{i}].{key}", "missing")
+        expected = {True: "passed", False: "failed", None: "skipped"}[entry["passed"]]
+        if entry["status"] != expected:
+            fail(f"criteria[{i}].status", f"{entry['status']!r} does not match passed={entry['passed']!r}")
+        if entry["passed"] is None and not entry.get("reason"):
+            fail(f"criteria[{i}].reason", "a skipped criterion must say why")
+    failed = any(e["passed"] is False for e in summary["criteria"])
+    if summary["status"] != (1 if failed else 0):
+        fail("status", f"{summary['status']} does not match the criteria (a failed one: {failed})")
+    try:
+        json.dumps(summary, allow_nan=False)
+    except ValueError as exc:
+        fail("<root>", f"not strict JSON ({exc})")
 
 
 # ------------------------------------------------------------------------------------------- derived MCAP
@@ -541,6 +601,26 @@ def write_derived_parquet(frame: pd.DataFrame, path: str | os.PathLike, metadata
 
 # ------------------------------------------------------------------------------------------- run_log
 
+def _check_options(derivatives: str, valve_source: str, observers, ukf_max_samples, derivative_method: str,
+                   settle: float) -> None:
+    """Reject bad options before any work (every log kind, not only those that use them)."""
+    from pipeline.observe.offline import DERIVATIVE_SOURCES, VALVE_SOURCES
+
+    if derivatives not in DERIVATIVE_SOURCES:
+        raise BadInputError(f"derivatives must be one of {DERIVATIVE_SOURCES}, got {derivatives!r}")
+    if valve_source not in VALVE_SOURCES:
+        raise BadInputError(f"valve_source must be one of {VALVE_SOURCES}, got {valve_source!r}")
+    bad = sorted(set(observers) - set(OBSERVERS))
+    if bad:
+        raise BadInputError(f"unknown observers {bad}; choose from {OBSERVERS}")
+    if ukf_max_samples is not None and (not isinstance(ukf_max_samples, int) or ukf_max_samples < 0):
+        raise BadInputError(f"ukf_max_samples must be None or an int >= 0, got {ukf_max_samples!r}")
+    if derivative_method not in ("auto", "savgol", "kalman"):
+        raise BadInputError(f"derivative_method must be auto, savgol or kalman, got {derivative_method!r}")
+    if not (isinstance(settle, (int, float)) and math.isfinite(settle) and settle >= 0.0):
+        raise BadInputError(f"settle must be a finite number of seconds >= 0, got {settle!r}")
+
+
 def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str | os.PathLike | None = None,
             config: Any = None, criteria: Any = None, derivatives: str = "estimated",
             initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, partner: str | os.PathLike | None = None,
@@ -580,6 +660,7 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
     src = Path(path)
     out = Path(outdir)
     crit = load_criteria(criteria)
+    _check_options(derivatives, valve_source, observers, ukf_max_samples, derivative_method, settle)
 
     def lap(name: str) -> None:
         nonlocal clock
@@ -697,15 +778,17 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
         summary["timings"] = dict(timings)
         from pipeline.logformat import write_json_atomic
 
-        write_json_atomic(_clean(summary), tmp / SUMMARY_NAME)
+        summary = _clean(summary)
+        validate_summary(summary)
+        write_json_atomic(summary, tmp / SUMMARY_NAME)
         names = [PARQUET_NAME] + ([MCAP_NAME] if write_mcap else []) + [SUMMARY_NAME]
         for name in names:
             os.replace(tmp / name, out / name)
             paths[name] = out / name
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    return RunResult(status, _clean(summary), paths)
+    return RunResult(status, summary, paths)
 
 
-__all__ = ["RunResult", "SCHEMA_VERSION", "run_log", "read_input", "condition_log", "write_derived_mcap",
-           "write_derived_parquet"]
+__all__ = ["RunResult", "SCHEMA_VERSION", "run_log", "read_input", "condition_log", "validate_summary",
+           "write_derived_mcap", "write_derived_parquet"]

@@ -161,18 +161,31 @@ def phase_lag(time, estimate, reference, max_lag: float = DEFAULT_MAX_LAG) -> fl
     x = np.where(ok, est - np.mean(est[ok]), 0.0)
     y = np.where(ok, ref - np.mean(ref[ok]), 0.0)
     w = ok.astype(float)
-    if not (np.any(x != 0.0) and np.any(y != 0.0)):
+    if not (np.any(x != 0.0) and np.any(y != 0.0)):  # a constant signal has no lag
         return math.nan
-    size = 1 << int(math.ceil(math.log2(2 * n)))
-    fx, fy, fw = np.fft.rfft(x, size), np.fft.rfft(y, size), np.fft.rfft(w, size)
+    from scipy import fft as _fft
+
+    # linear (not circular) correlation for |lag| <= m needs n + m points
+    size = _fft.next_fast_len(n + m + 1, real=True)
+    fx, fy = _fft.rfft(x, size), _fft.rfft(y, size)
     # c[k] = sum_n x[n] y[n - k], normalised by the energies of both over the overlap of lag k
     # (the Pearson coefficient per lag: exactly 1 at a pure integer delay, whatever the window)
-    corr = np.fft.irfft(fx * np.conj(fy), size)
-    ex = np.fft.irfft(np.fft.rfft(x * x, size) * np.conj(fw), size)  # sum_n x[n]^2 w[n - k]
-    ey = np.fft.irfft(fw * np.conj(np.fft.rfft(y * y, size)), size)  # sum_n w[n] y[n - k]^2
+    corr = _fft.irfft(fx * np.conj(fy), size)
     lags = np.arange(-m, m + 1)
     idx = lags % size
-    denom = np.sqrt(np.clip(ex[idx], 0.0, None) * np.clip(ey[idx], 0.0, None))
+    if ok.all():
+        # overlap of lag k: x[k:] with y[:n-k] (k >= 0), x[:n+k] with y[-k:] (k < 0)
+        cx = np.concatenate(([0.0], np.cumsum(x * x)))
+        cy = np.concatenate(([0.0], np.cumsum(y * y)))
+        pos = np.clip(lags, 0, None)
+        neg = np.clip(-lags, 0, None)
+        ex = cx[n - neg] - cx[pos]
+        ey = cy[n - pos] - cy[neg]
+    else:
+        fw = _fft.rfft(w, size)
+        ex = _fft.irfft(_fft.rfft(x * x, size) * np.conj(fw), size)[idx]  # sum_n x[n]^2 w[n - k]
+        ey = _fft.irfft(fw * np.conj(_fft.rfft(y * y, size)), size)[idx]  # sum_n w[n] y[n - k]^2
+    denom = np.sqrt(np.clip(ex, 0.0, None) * np.clip(ey, 0.0, None))
     c = np.where(denom > 0.0, corr[idx] / np.where(denom > 0.0, denom, 1.0), -np.inf)
     k = int(np.argmax(c))
     if k == 0 or k == lags.size - 1:  # peak at the search edge: no refinement
