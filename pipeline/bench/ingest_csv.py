@@ -134,7 +134,7 @@ def _probe_in_child(path: Path, which: str) -> dict[str, Any]:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def run_ingest_csv_benchmark(workdir: str | os.PathLike[str], scale: float = 1.0, repeats: int = 3) -> dict[str, Any]:
+def run_ingest_csv_benchmark(workdir: str | os.PathLike[str], scale: float = 1.0, repeats: int = 5) -> dict[str, Any]:
     """Time CSV ingest against pyarrow on one file, in this run; measure peak memory.
 
     Args:

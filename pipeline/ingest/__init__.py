@@ -164,7 +164,13 @@ def read_log(
     target = Path(path)
     rig_config = load_config(config)
     kind = detect_format(target)
-    if target.stat().st_size < _HASH_IN_THREAD_BYTES:
+    if kind == "csv":
+        from pipeline.ingest.csv_reader import read_csv_with_sha256
+
+        raw, digest = read_csv_with_sha256(target, rig_config)  # hashed on the parsing pass
+        if digest is None:
+            digest = file_sha256(target)
+    elif target.stat().st_size < _HASH_IN_THREAD_BYTES:
         digest = file_sha256(target)
         raw = _read_raw(target, rig_config, kind)
     else:

@@ -33,11 +33,12 @@ editor shows it) and the column; decreasing or repeated time ->
 :class:`TimestampError` naming the line and the times; not text ->
 :class:`NotALogError`.
 
-Speed and memory: the bulk parse is ``pyarrow.csv`` (multi-threaded), fed
-8 MiB pieces of the file cut at line ends, each converted straight into one
-preallocated ``(columns, rows)`` float64 block; one ``read_csv`` call on the
-whole file would hold all the text and parsed blocks at once (Arrow's pool
-peaks at ~1.6x the file size, 5x the decoded frame for our layout).  If it refuses the data, a strict
+Speed and memory: the bulk parse is ``pyarrow.csv``, on 4 MiB pieces of the
+file cut at line ends, parsed by a few threads at once (pyarrow releases the
+GIL) and copied in order into one preallocated ``(columns, rows)`` float64
+block; one ``read_csv`` call on the whole file would hold all the text and
+parsed blocks at once (Arrow's pool peaks at ~1.6x the file size, 5x the
+decoded frame for our layout).  If it refuses the data, a strict
 line-by-line parse either finds the offending line (and raises) or, when
 pyarrow was only stricter than our rules, produces the table itself.
 """
@@ -45,11 +46,16 @@ pyarrow was only stricter than our rules, produces the table itself.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
 import os
 import re
+import threading
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from itertools import islice
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -71,7 +77,7 @@ from pipeline.ingest.raw import RawChannel, RawLog
 from pipeline.logformat.layout import CSV_FORMAT_NAME
 from pipeline.units import parse_unit, to_si
 
-__all__ = ["CsvColumn", "CsvTable", "parse_csv", "read_csv"]
+__all__ = ["CsvColumn", "CsvTable", "parse_csv", "read_csv", "read_csv_with_sha256"]
 
 _HEADER_FIELD = re.compile(r"^(?P<name>.*?)\s*\[(?P<unit>[^\[\]]*)\]$")
 _NUMBER = re.compile(r"^[-+]?((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|nan|inf|infinity)$", re.IGNORECASE)
@@ -108,6 +114,7 @@ class CsvTable:
     metadata: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     completeness: str = "complete"
+    sha256: str | None = None  # of the file's bytes, when the bulk parse hashed them
 
 
 # ------------------------------------------------------------------ preamble
@@ -369,26 +376,45 @@ class _Columns:
         return values, [None if m is None else m[:n] for m in self.present]
 
 
-#: Bytes of CSV text handed to pyarrow at once.  Parsing a whole file at once
-#: holds its text and every parsed block in Arrow's pool (~1.6 x the file
-#: size); 8 MiB pieces keep that bounded at the same speed (measured here).
-_PIECE_BYTES = 8 << 20
+#: Bytes of CSV text per piece.  One ``read_csv`` call on a whole file holds
+#: its text and every parsed block in Arrow's pool at once (~1.6x the file
+#: size, 5x the decoded frame for our layout); pieces keep that bounded.
+_PIECE_BYTES = 4 << 20
+#: Pieces parsed at the same time (each single-threaded; pyarrow releases the GIL).
+_PARSE_WORKERS = max(1, min(4, os.cpu_count() or 1))
+
+
+def _piece_bounds(stream, offset: int, size: int, piece: int) -> list[tuple[int, int]]:
+    """Byte ranges of about ``piece`` bytes from ``offset``, each ending after a newline (or at EOF)."""
+    bounds = []
+    start = offset
+    while start < size:
+        end = size
+        if start + piece < size:
+            stream.seek(start + piece)
+            stream.readline()
+            end = min(stream.tell(), size)
+        bounds.append((start, end))
+        start = end
+    return bounds
 
 
 def _arrow_parse(
-    path: Path, offset: int, names: list[str], delimiter: str, decimal: str
+    path: Path, offset: int, names: list[str], delimiter: str, decimal: str, hasher: Any = None
 ) -> tuple[list[np.ndarray], list[np.ndarray | None]] | None:
     """pyarrow bulk parse; None if pyarrow refuses (then the strict parser decides).
 
-    The file is parsed in pieces of :data:`_PIECE_BYTES` cut at line ends, each
-    (multi-threaded) into one preallocated ``(columns, rows)`` block: the
-    returned columns are rows of that block (no concatenation copy).
+    The data are cut at line ends into pieces of about :data:`_PIECE_BYTES`,
+    parsed by :data:`_PARSE_WORKERS` threads (a bounded window of pieces in
+    flight) and copied in file order into one preallocated ``(columns, rows)``
+    block: the returned columns are rows of that block.  ``hasher`` (a
+    ``hashlib`` object), if given, is fed every byte of the file in order on
+    the way (so a checksum costs no second read).
     """
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
     float64 = pa.float64()
-    read = pacsv.ReadOptions(column_names=names, use_threads=True, block_size=4 << 20)
     parse = pacsv.ParseOptions(delimiter=delimiter, newlines_in_values=False, ignore_empty_lines=True)
     convert = pacsv.ConvertOptions(
         column_types={name: float64 for name in names},
@@ -397,44 +423,79 @@ def _arrow_parse(
         quoted_strings_can_be_null=True,
         decimal_point=decimal,
     )
-    remaining = os.path.getsize(path) - offset
-    columns: _Columns | None = None
-    buffer = bytearray(_PIECE_BYTES)  # reused: the unparsed tail of a piece moves to its front
-    filled = 0
-    try:
-        with open(path, "rb", buffering=0) as stream:
-            stream.seek(offset)
-            while True:
-                if filled == len(buffer):  # one line longer than the buffer
-                    buffer.extend(bytes(len(buffer)))
-                with memoryview(buffer) as view:
-                    n = stream.readinto(view[filled:])
-                end = filled + (n or 0)
-                eof = not n
-                cut = end if eof else buffer.rfind(b"\n", 0, end) + 1
-                if cut == 0 and not eof:
-                    filled = end
-                    continue
-                if cut:
-                    with memoryview(buffer) as view:
-                        source = pa.py_buffer(view[:cut])
-                        table = pacsv.read_csv(source, read_options=read, parse_options=parse, convert_options=convert)
-                        del source
-                    if columns is None:
-                        # rows per byte of this piece, for the whole file (+2 %: grows if short)
-                        estimate = int(table.num_rows * remaining / max(cut, 1) * 1.02) + 16
-                        columns = _Columns(len(names), estimate)
-                    columns.append(table)
-                    del table
-                buffer[: end - cut] = buffer[cut:end]
-                filled = end - cut
-                if eof:
-                    break
-    except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError, UnicodeDecodeError):
-        return None
-    if columns is None:
-        return [np.empty(0) for _ in names], [None] * len(names)
+    size = os.path.getsize(path)
+    refused = (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError, UnicodeDecodeError)
+    with open(path, "rb", buffering=0) as stream:
+        bounds = _piece_bounds(stream, offset, size, _PIECE_BYTES)
+        if not bounds:
+            return [np.empty(0) for _ in names], [None] * len(names)
+        fd = stream.fileno()
+        if hasher is not None:
+            hasher.update(os.pread(fd, offset, 0) if hasattr(os, "pread") else _head(stream, offset))
+        single = len(bounds) == 1 or _PARSE_WORKERS == 1
+        read = pacsv.ReadOptions(column_names=names, use_threads=single, block_size=1 << 20)
+
+        lock = threading.Lock()
+
+        def read_piece(bound: tuple[int, int]) -> bytes:
+            if hasattr(os, "pread"):
+                return os.pread(fd, bound[1] - bound[0], bound[0])
+            with lock:  # no positional read on this platform
+                stream.seek(bound[0])
+                return stream.read(bound[1] - bound[0])
+
+        def parse_piece(bound: tuple[int, int]):
+            data = read_piece(bound)
+            table = pacsv.read_csv(pa.py_buffer(data), read_options=read, parse_options=parse, convert_options=convert)
+            return data, table
+
+        columns: _Columns | None = None
+        try:
+            if single:
+                for bound in bounds:
+                    data, table = parse_piece(bound)
+                    if hasher is not None:
+                        hasher.update(data)
+                    columns = _append_piece(columns, table, bound, size - offset, len(names))
+            else:
+                with ThreadPoolExecutor(_PARSE_WORKERS) as pool:
+                    pending: deque = deque()
+                    queue = iter(bounds)
+                    for bound in islice(queue, _PARSE_WORKERS + 1):
+                        pending.append((bound, pool.submit(parse_piece, bound)))
+                    try:
+                        while pending:
+                            bound, future = pending.popleft()
+                            data, table = future.result()
+                            if hasher is not None:
+                                hasher.update(data)  # in file order, while the workers parse on
+                            del data
+                            following = next(queue, None)
+                            if following is not None:
+                                pending.append((following, pool.submit(parse_piece, following)))
+                            columns = _append_piece(columns, table, bound, size - offset, len(names))
+                            del table
+                    finally:
+                        for _, future in pending:
+                            future.cancel()
+        except refused:
+            return None
+    assert columns is not None
     return columns.result()
+
+
+def _head(stream, n: int) -> bytes:
+    stream.seek(0)
+    return stream.read(n)
+
+
+def _append_piece(columns: "_Columns | None", table, bound: tuple[int, int], total: int, width: int) -> "_Columns":
+    if columns is None:
+        # rows per byte of the first piece, for the whole file (+2 %: grows if short)
+        span = max(bound[1] - bound[0], 1)
+        columns = _Columns(width, int(table.num_rows * total / span * 1.02) + 16)
+    columns.append(table)
+    return columns
 
 
 def _data_line_of_row(path: Path, offset: int, first_line: int, row: int, encoding: str) -> int:
@@ -502,9 +563,13 @@ def _is_time_unit(unit: str) -> bool:
         return False
 
 
-def parse_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLike[str] | None = None) -> CsvTable:
+def parse_csv(
+    path: str | os.PathLike[str], config: RigConfig | str | os.PathLike[str] | None = None, *, sha256: bool = False
+) -> CsvTable:
     """Parse a CSV log into columns (names and units as in the file, time in seconds).
 
+    With ``sha256=True`` the bulk parse also hashes the file on the way
+    (``CsvTable.sha256``; None if the strict parser had to read it).
     See the module docstring for the layouts and errors.
     """
     path = Path(path)
@@ -574,7 +639,9 @@ def parse_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLik
         units = units + [None]
 
     time_index, time_unit = _resolve_time(names, units, config, path)
-    parsed = _arrow_parse(path, data_offset, names, delimiter, decimal)
+    hasher = hashlib.sha256() if sha256 else None
+    parsed = _arrow_parse(path, data_offset, names, delimiter, decimal, hasher)
+    digest = None if parsed is None or hasher is None else hasher.hexdigest()
     if parsed is None:
         table, present = _strict_parse(path, data_offset, data_first_line, names, delimiter, decimal, pre.encoding)
         values = [table[:, j].copy() for j in range(len(names))]
@@ -615,7 +682,8 @@ def parse_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLik
         "time_unit": time_unit,
     }
     return CsvTable(
-        path, columns, time_s, names[time_index], time_unit, delimiter, decimal, header, metadata, warnings, completeness
+        path, columns, time_s, names[time_index], time_unit, delimiter, decimal, header, metadata, warnings,
+        completeness, digest,
     )
 
 
@@ -661,6 +729,15 @@ def read_csv(path: str | os.PathLike[str], config: RigConfig | str | os.PathLike
     """
     table = parse_csv(path, config)
     return _raw_log(table)
+
+
+def read_csv_with_sha256(
+    path: str | os.PathLike[str], config: RigConfig | str | os.PathLike[str] | None = None
+) -> tuple[RawLog, str | None]:
+    """:func:`read_csv` plus the file's SHA-256 computed on the same pass (None if
+    the strict parser read the file: hash it separately then)."""
+    table = parse_csv(path, config, sha256=True)
+    return _raw_log(table), table.sha256
 
 
 def _raw_log(table: CsvTable) -> RawLog:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -327,10 +329,13 @@ def test_piecewise_parse_matches_a_single_piece(tmp_path, monkeypatch, piece):
     path = _write(tmp_path, "pieces.csv", "\n".join(lines))
     whole = read_csv(path)
     monkeypatch.setattr(csv_reader, "_PIECE_BYTES", piece)
-    pieces = read_csv(path)
-    for name in ("position", "pressure_a"):
-        a, b = whole.channels[name], pieces.channels[name]
-        assert np.array_equal(a.time, b.time) and np.array_equal(a.values, b.values), name
+    for workers in (1, 3):
+        monkeypatch.setattr(csv_reader, "_PARSE_WORKERS", workers)
+        pieces, digest = csv_reader.read_csv_with_sha256(path)
+        for name in ("position", "pressure_a"):
+            a, b = whole.channels[name], pieces.channels[name]
+            assert np.array_equal(a.time, b.time) and np.array_equal(a.values, b.values), name
+        assert digest == hashlib.sha256(path.read_bytes()).hexdigest()  # hashed on the parsing pass
     assert whole.channels["position"].time.size == 298 and whole.channels["pressure_a"].time.size == 300
 
 
