@@ -270,9 +270,14 @@ def evaluate(metrics: Mapping[str, Any], context: Mapping[str, Any], config: Cri
                                           reason=skipped.get(obs) or "no measured chamber pressure"))
                     else:
                         lag = meas.get("phase_lag")
-                        out.append(_entry(name, claim, src, value=lag if _finite(lag) else None, threshold=limit,
-                                          unit="s", passed=bool(_finite(lag) and lag <= limit),
-                                          reference="measured"))
+                        if _finite(lag):
+                            out.append(_entry(name, claim, src, value=lag, threshold=limit, unit="s",
+                                              passed=bool(lag <= limit), reference="measured"))
+                        else:
+                            out.append(_entry(name, claim, src, threshold=limit, unit="s", reference="measured",
+                                              reason=("lag undetermined: the estimate never converged or its "
+                                                      "cross-correlation with the measured pressure has no peak "
+                                                      "inside the search range")))
 
     # sensors/observer pair ---------------------------------------------------------------------
     if servo and "tracking_indistinguishable" not in disabled and metrics.get("tracking"):

@@ -146,3 +146,10 @@ def test_bad_criteria_files(tmp_path, text):
 def test_missing_criteria_file():
     with pytest.raises(BadInputError, match="no such file"):
         load_criteria("/nonexistent/criteria.toml")
+
+
+def test_undetermined_lag_skips_the_phase_criterion():
+    m = _pneumatic_metrics()
+    m["observers"]["energy"]["a"]["measured"]["phase_lag"] = None
+    entry = _by_name(evaluate(m, CTX_2HZ, CriteriaConfig()))["observer_phase_delay/energy/a"]
+    assert entry["status"] == "skipped" and "undetermined" in entry["reason"]

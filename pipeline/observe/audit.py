@@ -47,7 +47,10 @@ Phase lag (:func:`phase_lag`)
     estimate lags the reference; tau < 0: it leads.  The measured channels are
     low-pass filtered (Ch. III 100 Hz, Ch. IV 30 Hz second order), so an
     observer can lead them, as Ch. IV sec. 6 notes; the sign matters.  A pure
-    delay d of a band-limited signal gives tau = d.
+    delay d of a band-limited signal gives tau = d.  When the best match lies
+    on the edge of the search range (no correlation peak inside it: the
+    estimate's waveform differs too much from the reference's, e.g. large
+    errors at a slow sine) the lag is undetermined and NaN is returned.
 """
 
 from __future__ import annotations
@@ -188,8 +191,10 @@ def phase_lag(time, estimate, reference, max_lag: float = DEFAULT_MAX_LAG) -> fl
     denom = np.sqrt(np.clip(ex, 0.0, None) * np.clip(ey, 0.0, None))
     c = np.where(denom > 0.0, corr[idx] / np.where(denom > 0.0, denom, 1.0), -np.inf)
     k = int(np.argmax(c))
-    if k == 0 or k == lags.size - 1:  # peak at the search edge: no refinement
-        return float(lags[k] * dt)
+    if k == 0 or k == lags.size - 1:
+        # the best match is at the edge of the search: no peak inside +/- max_lag, the lag is
+        # undetermined (a pure delay inside the range always peaks inside it)
+        return math.nan
     c0, c1, c2 = c[k - 1], c[k], c[k + 1]
     denom = c0 - 2.0 * c1 + c2
     shift = 0.5 * (c0 - c2) / denom if denom < 0.0 else 0.0

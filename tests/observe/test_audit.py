@@ -129,6 +129,13 @@ def test_delay_with_noise_and_a_lead_sign():
     assert phase_lag(T, lead, ref) == pytest.approx(-4.0e-3, abs=0.1 * DT)
 
 
+def test_delay_outside_the_search_range_is_undetermined():
+    ref = 4e5 + 1e5 * np.sin(2 * np.pi * 1.3 * T)
+    est = 4e5 + 1e5 * np.sin(2 * np.pi * 1.3 * (T - 0.15))
+    assert math.isnan(phase_lag(T, est, ref, max_lag=0.1))
+    assert phase_lag(T, est, ref, max_lag=0.2) == pytest.approx(0.15, abs=0.02 * DT)
+
+
 def test_phase_lag_ignores_missing_samples():
     ref = 4e5 + 1e5 * _multisine(T)
     est = 4e5 + 1e5 * _multisine(T - 5e-3)
