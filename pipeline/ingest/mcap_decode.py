@@ -126,6 +126,62 @@ def time_text(ns: int | None, origin_ns: int) -> str:
     return f"t = {(ns - origin_ns) / 1e9:.6f} s (log_time {ns} ns)"
 
 
+# ------------------------------------------------------------------ storage
+
+
+class Blocks:
+    """Append-only array storage in a few large anonymous-mmap blocks (256 Ki elements, doubling).
+
+    Why not a list of per-chunk pieces: thousands of ~20 kB arrays live on the
+    C heap, and when they are concatenated at the end the heap keeps their
+    pages (glibc does not give the middle of the heap back), so the resident
+    memory doubles.  Blocks mapped with ``mmap`` directly: pages not yet
+    written are not resident, a freed block goes back to the OS at once, and
+    a channel that fits one block needs no final copy (the result is a view).
+    """
+
+    def __init__(self, dtype: Any, first: int = 1 << 18) -> None:
+        self.dtype = np.dtype(dtype)
+        self.next_size = first
+        self.blocks: list[np.ndarray] = []
+        self.fill = 0  # used entries of the last block
+        self.size = 0
+
+    def append(self, values: np.ndarray) -> None:
+        k = 0
+        n = values.size
+        while k < n:
+            if not self.blocks or self.fill == self.blocks[-1].size:
+                self.blocks.append(_mapped_array(max(self.next_size, 1), self.dtype))
+                self.next_size *= 2
+                self.fill = 0
+            block = self.blocks[-1]
+            take = min(n - k, block.size - self.fill)
+            block[self.fill : self.fill + take] = values[k : k + take]
+            self.fill += take
+            k += take
+        self.size += n
+
+    def array(self) -> np.ndarray:
+        """All values (a view of the single block, or one concatenation); empties the storage."""
+        if not self.blocks:
+            return np.empty(0, self.dtype)
+        parts = self.blocks[:-1] + [self.blocks[-1][: self.fill]]
+        self.blocks = []
+        if len(parts) == 1:
+            return parts[0]
+        out = np.concatenate(parts)
+        del parts
+        return out
+
+
+def _mapped_array(n: int, dtype: np.dtype) -> np.ndarray:
+    """An uninitialised array on its own anonymous memory map (freed with the array)."""
+    import mmap
+
+    return np.frombuffer(mmap.mmap(-1, n * dtype.itemsize), dtype=dtype)
+
+
 # ------------------------------------------------------------------ columns
 
 
@@ -646,8 +702,8 @@ class JsonDecoder(TopicDecoder):
                 self.warnings.append(f"topic {topic!r}: its JSON schema is not valid JSON; ignored")
         self._fast_key: int | None = None  # FNV hash of the single key, 0 for bare numbers
         self._fast_kind = 0
-        self._fast_t: list[np.ndarray] = []
-        self._fast_v: list[np.ndarray] = []
+        self._fast_t: list[np.ndarray] = []  # pieces, often shared between topics
+        self._fast_v = Blocks(np.float64)
         self._arrow_schema = None
         self._use_arrow = True
 
@@ -708,7 +764,7 @@ class JsonDecoder(TopicDecoder):
                                                        self._fast_kind, self._fast_key)
         stamp_ok = batch.log_time >= 0
         if matched.all() and stamp_ok.all():
-            self._fast_t.append(batch.log_time.copy())
+            self._fast_t.append(batch.log_time)  # may be shared with other topics: never modified
             self._fast_v.append(_cast_numbers(data, offsets))
             return
         values = np.full(batch.size, np.nan)
@@ -739,8 +795,7 @@ class JsonDecoder(TopicDecoder):
         self._check_counts(origin_hint_ns)
         ns = np.concatenate(self._fast_t) if self._fast_t else np.empty(0, np.int64)
         self._fast_t = []
-        values = np.concatenate(self._fast_v) if self._fast_v else np.empty(0)
-        self._fast_v = []
+        values = self._fast_v.array()
         if ns.size > 1 and np.any(np.diff(ns) < 0):
             perm = np.argsort(ns, kind="stable")
             ns, values = ns[perm], values[perm]
@@ -1121,28 +1176,62 @@ class ProtobufDecoder(TopicDecoder):
         return out
 
     def _feed_library(self, batch: Batch):
+        import operator
+
         from google.protobuf.message import DecodeError as PbDecodeError
 
         m = batch.size
         ok = np.zeros(m, bool)
-        vals: dict[str, list[Any]] = {leaf.path: [] for leaf in self.plan.leaves}
+        leaves = self.plan.leaves
+        top = [leaf for leaf in leaves if "." not in leaf.path and not leaf.is_list
+               and self.desc.fields_by_name[leaf.path].message_type is None]
+        rest = [leaf for leaf in leaves if leaf not in top]
+        get_top = operator.attrgetter(*[leaf.path for leaf in top]) if top else None
+        top_rows: list[Any] = []
+        rest_vals: dict[str, list[Any]] = {leaf.path: [] for leaf in rest}
         parse = self.cls.FromString
+        buf, offs, lens = batch.buf, batch.pay_off.tolist(), batch.pay_len.tolist()
         for j in range(m):
             try:
-                row = self._library_row(parse(batch.payload(j)))
+                msg = parse(buf[offs[j] : offs[j] + lens[j]].tobytes())
+                row = get_top(msg) if get_top is not None else ()
+                extra = [_pb_extract(msg, leaf.path.split("."), leaf.is_list) for leaf in rest]
             except (PbDecodeError, ValueError, TypeError, RuntimeError, RecursionError):
-                vals_ok = False
-            else:
-                vals_ok = True
-            if not vals_ok:
-                for path in vals:
-                    vals[path].append(None)
                 continue
             ok[j] = True
-            for path, v in row.items():
-                vals[path].append(v)
-        cols = {leaf.path: _py_column(vals[leaf.path], leaf) for leaf in self.plan.leaves}
-        return cols, ok
+            top_rows.append(row)
+            for leaf, v in zip(rest, extra):
+                rest_vals[leaf.path].append(v)
+        cols: dict[str, Column] = {}
+        n_ok = int(ok.sum())
+        if top:
+            arr = np.array(top_rows, dtype=object if any(leaf.integer for leaf in top) else np.float64).reshape(n_ok, len(top))
+            for k, leaf in enumerate(top):
+                dtype = np.int64 if (leaf.integer and leaf.role == "time") else np.float64
+                cols[leaf.path] = Column(arr[:, k].astype(dtype), np.ones(n_ok, bool), None)
+        for leaf in rest:
+            cols[leaf.path] = _py_column(rest_vals[leaf.path], leaf)
+        # columns hold the decodable messages only; spread back to the batch's rows
+        rows = np.flatnonzero(ok)
+        full = {}
+        for path, col in cols.items():
+            full[path] = _spread(col, rows, m)
+        return full, ok
+
+
+def _spread(col: Column, rows: np.ndarray, m: int) -> Column:
+    """A column of ``rows.size`` messages as one of ``m`` messages (others empty / invalid)."""
+    if rows.size == m:
+        return col
+    if col.counts is None:
+        values = np.zeros(m, col.values.dtype)
+        valid = np.zeros(m, bool)
+        values[rows] = col.values
+        valid[rows] = col.valid
+        return Column(values, valid, None)
+    counts = np.zeros(m, np.int64)
+    counts[rows] = col.counts
+    return Column(col.values, col.valid, counts)
 
 
 def _same_numbers(a: list[Any], b: list[Any]) -> bool:

@@ -24,6 +24,8 @@ against the buffer it was given: corrupt lengths never read out of range.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -54,12 +56,12 @@ WALK_STOPPED = 3  # stopped at a record outside the requested set (top-level run
 _MAX_RECORD = np.int64(1) << np.int64(40)  # 1 TiB: larger lengths are damage
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _u16(buf, i):
     return np.int64(buf[i]) | (np.int64(buf[i + 1]) << 8)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _u32(buf, i):
     return (
         np.int64(buf[i])
@@ -69,7 +71,7 @@ def _u32(buf, i):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _u64_parts(buf, i):
     """(low 63 bits as int64, True if the top bit is set)."""
     lo = _u32(buf, i)
@@ -324,19 +326,23 @@ def group_by_channel(chan):
         (order int64[m], ids int64[g], bounds int64[g + 1]): messages of
         ``ids[k]`` are ``order[bounds[k]:bounds[k + 1]]``, in file order.
     """
-    counts = np.zeros(65536, np.int64)
+    top = 0
+    for c in chan:
+        if c > top:
+            top = c
+    counts = np.zeros(top + 1, np.int64)
     for c in chan:
         counts[c] += 1
     g = 0
-    for c in range(65536):
+    for c in range(top + 1):
         if counts[c] > 0:
             g += 1
     ids = np.empty(g, np.int64)
     bounds = np.empty(g + 1, np.int64)
-    start = np.zeros(65536, np.int64)
+    start = np.zeros(top + 1, np.int64)
     k = 0
     total = 0
-    for c in range(65536):
+    for c in range(top + 1):
         if counts[c] > 0:
             ids[k] = c
             bounds[k] = total
@@ -512,7 +518,7 @@ PB_FIXED64 = 9  # fixed64 / sfixed64
 PB_INT32 = 10  # int32 / enum: varint, truncated to 32 bits and sign-extended
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _varint(buf, i, end):
     """(value as uint64, next index) or (0, -1) when malformed/truncated."""
     result = np.uint64(0)
@@ -530,34 +536,59 @@ def _varint(buf, i, end):
     return np.uint64(0), -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _bits_to_double(u):
+    """IEEE-754 binary64 bits (uint64) -> float64, by arithmetic (exact; NaN payloads not kept)."""
+    sign = (u >> np.uint64(63)) != 0
+    e = np.int64((u >> np.uint64(52)) & np.uint64(0x7FF))
+    m = np.int64(u & np.uint64(0xFFFFFFFFFFFFF))
+    if e == 0x7FF:
+        v = np.inf if m == 0 else np.nan
+    elif e == 0:
+        v = math.ldexp(np.float64(m), -1074)  # subnormal (or zero)
+    else:
+        v = math.ldexp(np.float64(m | (np.int64(1) << 52)), e - 1075)
+    return -v if sign else v
+
+
+@njit(cache=True, inline="always")
+def _bits_to_single(u):
+    """IEEE-754 binary32 bits -> float64 (exact)."""
+    sign = (u >> 31) & 1
+    e = (u >> 23) & 0xFF
+    m = u & 0x7FFFFF
+    if e == 0xFF:
+        v = np.inf if m == 0 else np.nan
+    elif e == 0:
+        v = math.ldexp(np.float64(m), -149)
+    else:
+        v = math.ldexp(np.float64(m | (1 << 23)), e - 150)
+    return -v if sign else v
+
+
+@njit(cache=True, inline="always")
 def _scalar_value(kind, buf, i, end, wire):
     """(value float64, exact int64 for integer kinds, next index) or (0, 0, -1)."""
-    if wire == 1:  # 64-bit
+    if wire == 1:  # 64-bit little-endian
         if i + 8 > end:
             return 0.0, 0, -1
-        raw = np.empty(8, np.uint8)
-        for k in range(8):
-            raw[k] = buf[i + k]
+        u = np.uint64(_u32(buf, i)) | (np.uint64(_u32(buf, i + 4)) << np.uint64(32))
         if kind == PB_DOUBLE:
-            return raw.view(np.float64)[0], 0, i + 8
+            return _bits_to_double(u), 0, i + 8
         if kind == PB_FIXED64:
-            v = raw.view(np.int64)[0]
+            v = np.int64(u)
             return np.float64(v), v, i + 8
         return 0.0, 0, -1
     if wire == 5:  # 32-bit
         if i + 4 > end:
             return 0.0, 0, -1
-        raw = np.empty(4, np.uint8)
-        for k in range(4):
-            raw[k] = buf[i + k]
+        u = _u32(buf, i)
         if kind == PB_FLOAT:
-            return np.float64(raw.view(np.float32)[0]), 0, i + 4
+            return _bits_to_single(u), 0, i + 4
         if kind == PB_FIXED32:
-            v = np.int64(raw.view(np.uint32)[0])
-            return np.float64(v), v, i + 4
+            return np.float64(u), u, i + 4
         if kind == PB_SFIXED32:
-            v = np.int64(raw.view(np.int32)[0])
+            v = u - 4294967296 if u >= 2147483648 else u
             return np.float64(v), v, i + 4
         return 0.0, 0, -1
     if wire == 0:
@@ -582,7 +613,7 @@ def _scalar_value(kind, buf, i, end, wire):
     return 0.0, 0, -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _wire_of(kind):
     if kind == PB_DOUBLE or kind == PB_FIXED64:
         return 1
@@ -591,7 +622,7 @@ def _wire_of(kind):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _skip_field(buf, i, end, wire):
     if wire == 0:
         _, i = _varint(buf, i, end)
@@ -608,7 +639,7 @@ def _skip_field(buf, i, end, wire):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pb_message(buf, i, end, slot, max_field, kinds, repeated, scalars, iscalars, counts, flat, iflat, starts, j, fill):
     """Walk one message; count (fill=False) or store (fill=True).  False if malformed."""
     while i < end:

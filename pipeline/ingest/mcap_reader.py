@@ -623,6 +623,7 @@ class _McapFile:
         else:
             order, ids, bounds = K.group_by_channel(chan)
         unknown = False
+        prev_times: np.ndarray | None = None
         for k in range(ids.size):
             cid = int(ids[k])
             if only_ids is not None and cid not in only_ids:
@@ -640,7 +641,13 @@ class _McapFile:
                 dec.feed(Batch(buf, stamps, pay_off, pay_len))
             else:
                 idx = order[bounds[k] : bounds[k + 1]]
-                dec.feed(Batch(buf, stamps[idx], pay_off[idx], pay_len[idx]))
+                times = stamps[idx]
+                # topics sampled at the same instants share one array (memory: the
+                # decoders keep these until the end)
+                if prev_times is not None and prev_times.size == times.size and np.array_equal(prev_times, times):
+                    times = prev_times
+                prev_times = times
+                dec.feed(Batch(buf, times, pay_off[idx], pay_len[idx]))
         if unknown and only_ids is None:
             self.pending.append(origin)
         good = stamps[stamps >= 0]
@@ -717,6 +724,7 @@ class _McapFile:
     def _result(self) -> RawLog:
         metadata, native, written_completeness, written_warnings, origin = self._metadata()
         outs: list[SourceOut] = []
+        shared_ns: dict[tuple[int, int, int], list[np.ndarray]] = {}
         decode_errors: list[DecodeError] = []
         decodable_topics = 0
         hint = origin if origin is not None else self._first_stamp()
@@ -730,7 +738,17 @@ class _McapFile:
                 continue
             if got:
                 decodable_topics += 1
+            for out in got:  # one array for sources sampled at the same instants
+                key = (out.time_ns.size, int(out.time_ns[0]) if out.time_ns.size else 0,
+                       int(out.time_ns[-1]) if out.time_ns.size else 0)
+                for other in shared_ns.get(key, []):
+                    if other is out.time_ns or np.array_equal(other, out.time_ns):
+                        out.time_ns = other
+                        break
+                else:
+                    shared_ns.setdefault(key, []).append(out.time_ns)
             outs.extend(got)
+            del got
             self.warnings.extend(dec.warnings)
             if dec.counts.bad and not isinstance(dec, _Unsupported):
                 self.corrupt.append(f"topic {dec.topic!r}: undecodable messages")
@@ -746,17 +764,15 @@ class _McapFile:
             origin = min(firsts) if firsts else 0
         channels: dict[str, RawChannel] = {}
         sources: dict[str, SourceInfo] = {}
-        shared: dict[tuple[int, int, int], list[np.ndarray]] = {}
+        keep_alive: list[np.ndarray] = []
+        seconds: dict[int, np.ndarray] = {}  # id(ns array) -> seconds array
+        shared_ns.clear()
         while outs:
             out = outs.pop(0)
-            t = _seconds(out.time_ns, origin)
-            key = (t.size, int(out.time_ns[0]) if t.size else 0, int(out.time_ns[-1]) if t.size else 0)
-            for other in shared.get(key, []):
-                if np.array_equal(other, t):
-                    t = other
-                    break
-            else:
-                shared.setdefault(key, []).append(t)
+            t = seconds.get(id(out.time_ns))
+            if t is None:
+                t = seconds[id(out.time_ns)] = _seconds(out.time_ns, origin)
+                keep_alive.append(out.time_ns)  # ids stay unique while cached
             name = out.name
             if name in channels:
                 name = f"{name} ({out.info.topic})" if f"{name} ({out.info.topic})" not in channels else f"{name} #{len(channels)}"
@@ -764,6 +780,7 @@ class _McapFile:
             channels[name] = RawChannel(t, out.values, out.unit)
             sources[name] = out.info
             del out
+        del keep_alive, seconds
         # registered topics without any message (native files keep them)
         for cid, ch in self.channels.items():
             if cid in self.decoders or (self.mapping.only_listed and self.mapping.spec(ch.topic) is None):
@@ -782,6 +799,12 @@ class _McapFile:
         if self.corrupt:
             completeness = "corrupt"
         kept, gaps = self._ranges(origin)
+        if kept:  # widen the outer ends to the samples (a batch's samples can follow its log_time)
+            firsts = [float(c.time[0]) for c in channels.values() if c.time.size]
+            lasts = [float(c.time[-1]) for c in channels.values() if c.time.size]
+            if firsts:
+                kept[0] = (min(kept[0][0], min(firsts)), kept[0][1])
+                kept[-1] = (kept[-1][0], max(kept[-1][1], max(lasts)))
         if self.truncated and kept:
             self.warnings.append(f"truncated file: data kept from t = {kept[0][0]:.6f} s to t = {kept[-1][1]:.6f} s")
         if native:

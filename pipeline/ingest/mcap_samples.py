@@ -59,7 +59,7 @@ def _compression(name: str):
     return {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[name]
 
 
-def _pb_classes(channels: Sequence[str]):
+def sample_protobuf_classes(channels: Sequence[str]):
     """Message classes Scalar, Sample (one double per channel) and Batch (packed arrays)."""
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
@@ -128,7 +128,7 @@ def write_sample_mcap(
     truth: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     scalar_cls = sample_cls = batch_cls = fds = None
     if encoding == "protobuf":
-        scalar_cls, sample_cls, batch_cls, fds = _pb_classes(names)
+        scalar_cls, sample_cls, batch_cls, fds = sample_protobuf_classes(names)
 
     with open(path, "wb") as stream:
         writer = Writer(stream, chunk_size=chunk_size, compression=_compression(compression),
@@ -194,7 +194,7 @@ def sample_units(layout: str, channels: Sequence[tuple[str, str]] = SAMPLE_CHANN
     return {prefix + c: u for c, u in channels}
 
 
-__all__ = ["COMPRESSIONS", "ENCODINGS", "LAYOUTS", "SAMPLE_CHANNELS", "START_NS", "sample_units",
-           "sample_values", "write_sample_mcap"]
+__all__ = ["COMPRESSIONS", "ENCODINGS", "LAYOUTS", "SAMPLE_CHANNELS", "START_NS", "sample_protobuf_classes",
+           "sample_units", "sample_values", "write_sample_mcap"]
 
 _ = Path
