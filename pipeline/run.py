@@ -77,6 +77,8 @@ MCAP_NAME = "derived.mcap"
 DERIVED_PREFIX = "/derived"
 #: Channel groups written to the derived MCAP.
 DERIVED_GROUPS = ("condition", "observer", "replay")
+#: zstd level of the derived MCAP chunks.
+ZSTD_LEVEL = 1
 
 
 @dataclass
@@ -426,10 +428,14 @@ def write_derived_mcap(columns: dict[str, np.ndarray], time: np.ndarray, path: s
     string map of ``metadata``, JSON for non-strings) and ``pipeline.logformat``
     (``format`` = ``format_name``, ``format_version`` 1, ``json_keys``,
     ``topic_prefix``, ``decimals``, and ``warnings`` / ``completeness`` when
-    given).  With ``prefix=""`` and ``format_name="pipeline-native-mcap"``
-    the file is the native layout of ``datasets/README.md`` written with
+    given).  Chunks of ``chunk_size`` uncompressed bytes, zstd level
+    :data:`ZSTD_LEVEL`, no message indexes (as the native writer).
+    With ``prefix=""`` and ``format_name="pipeline-native-mcap"`` the file
+    is the native layout of ``datasets/README.md`` written with
     ``decimals=COMPACT_DECIMALS`` (what ``read_mcap_native`` reads; the
-    benchmark writes its 10-minute input log this way).  Written atomically.
+    benchmark writes its 10-minute input log this way), except that a value
+    exactly halfway between two decimals may round the other way than
+    ``"%.nf"`` and -0.000 is written 0.000.  Written atomically.
     """
     import json
 
@@ -518,7 +524,8 @@ def write_derived_mcap(columns: dict[str, np.ndarray], time: np.ndarray, path: s
         chunk_indexes = []
         total = 0
         t_first, t_last = None, None
-        compressor = zstandard.ZstdCompressor()
+        # level 1: twice as fast as the mcap default (3) and no larger on these payloads (measured)
+        compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
         first_chunk = True  # schemas and channels go at the start of the first chunk (as the mcap writer does)
         while row < n and m > 0:
             limit = max(chunk_size - (len(head_bytes) if first_chunk else 0), 1)

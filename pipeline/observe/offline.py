@@ -43,7 +43,6 @@ The UKF runs 2 000 to 5 000 samples/s: logs longer than ``ukf_max_samples``
 
 from __future__ import annotations
 
-import math
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +17,6 @@ from pipeline.observe.offline import OBSERVERS, observer_inputs, run_observers, 
 from pipeline.physics.params import load_rig
 from pipeline.physics.valve import spool_to_area
 from pipeline.run import condition_log
-
-from pathlib import Path
 
 DATASETS = Path(__file__).resolve().parents[2] / "datasets"
 
