@@ -337,14 +337,14 @@ def validate_summary(summary: dict[str, Any]) -> None:
 
 # ------------------------------------------------------------------------------------------- derived MCAP
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _put_u(buf, pos, value, nbytes):
     for i in range(nbytes):
         buf[pos + i] = (value >> (8 * i)) & 0xFF
     return pos + nbytes
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fill_records(q, present, decimals, stamps, seq, counts, row, col, buf, limit):
     """Message records from (row, col) on into ``buf`` until ``limit`` bytes; returns the new state.
 
@@ -774,14 +774,25 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
     tmp.mkdir()
     paths: dict[str, Path] = {}
     try:
-        write_derived_parquet(frame, tmp / PARQUET_NAME, tag)
-        lap("write_parquet")
-        if write_mcap:
-            mcap_cols = {c: frame[c].to_numpy(dtype=float) for c in frame.columns
-                         if c.split("/", 1)[0] in DERIVED_GROUPS}
-            write_derived_mcap(mcap_cols, cond.time, tmp / MCAP_NAME,
-                               {**tag, "rig": rig.name, "source_file": src.name})
-            lap("write_mcap")
+        from concurrent.futures import ThreadPoolExecutor
+
+        def parquet_job() -> float:
+            start = _time.perf_counter()
+            write_derived_parquet(frame, tmp / PARQUET_NAME, tag)
+            return _time.perf_counter() - start
+
+        # the two files are written at the same time (pyarrow, zstd and the record kernel release the GIL)
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            job = pool.submit(parquet_job)
+            if write_mcap:
+                start = _time.perf_counter()
+                mcap_cols = {c: frame[c].to_numpy(dtype=float) for c in frame.columns
+                             if c.split("/", 1)[0] in DERIVED_GROUPS}
+                write_derived_mcap(mcap_cols, cond.time, tmp / MCAP_NAME,
+                                   {**tag, "rig": rig.name, "source_file": src.name})
+                timings["write_mcap"] = _time.perf_counter() - start
+            timings["write_parquet"] = job.result()
+        lap("write_outputs")
         summary["timings"] = dict(timings)
         from pipeline.logformat import write_json_atomic
 
