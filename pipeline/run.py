@@ -58,7 +58,7 @@ from numba import njit
 
 from pipeline import __version__
 from pipeline.criteria import evaluate, exit_status, load_criteria
-from pipeline.errors import BadInputError, PipelineError
+from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Log
 from pipeline.observe.audit import audit_chamber
 from pipeline.observe.offline import (DEFAULT_INITIAL_PRESSURE, OBSERVERS, UKF_MAX_SAMPLES, ObserverRun,
@@ -93,47 +93,17 @@ class RunResult:
 # ------------------------------------------------------------------------------------------- stages
 
 def read_input(path: str | os.PathLike, config: Any = None) -> Log:
-    """The canonical log of ``path`` (ingest stage; native MCAP/CSV fallback while ingest is incomplete)."""
-    try:
-        from pipeline.ingest import read_log
-    except ImportError:  # pragma: no cover - ingest always importable in a full checkout
-        read_log = None
-    if read_log is not None:
-        try:
-            return read_log(path, config)
-        except ModuleNotFoundError as exc:  # a reader module not yet in this checkout
-            if config is not None:
-                raise
-            fallback_reason = str(exc)
-    else:  # pragma: no cover
-        fallback_reason = "pipeline.ingest not importable"
-    from pipeline.logformat import file_sha256, read_csv_native, read_mcap_native
+    """The canonical log of ``path`` (the ingest stage, :func:`pipeline.ingest.read_log`)."""
+    from pipeline.ingest import read_log
 
-    p = Path(path)
-    if not p.is_file():
-        raise BadInputError(f"{p}: no such file")
-    try:
-        log = read_mcap_native(p) if p.suffix.lower() == ".mcap" else read_csv_native(p)
-    except PipelineError:
-        raise
-    except Exception as exc:
-        raise BadInputError(f"{p}: cannot be read as a native log ({exc})") from exc
-    log.metadata.setdefault("source_file", str(p))
-    log.metadata.setdefault("sha256", file_sha256(p))
-    log.warnings.append(f"ingest: native-layout reader used ({fallback_reason})")
-    return log
+    return read_log(path, config)
 
 
 def condition_log(log: Log, derivative_method: str | None = "auto") -> Log:
     """The condition stage (uniform grid; derivatives only when the log has a position)."""
-    try:
-        from pipeline.condition import condition as _condition
-        if not callable(_condition):
-            raise ImportError
-    except ImportError:
-        from pipeline.condition.condition import condition as _condition
-    method = derivative_method if log.has("position") else None
-    return _condition(log, derivative_method=method)
+    from pipeline.condition import condition
+
+    return condition(log, derivative_method=derivative_method if log.has("position") else None)
 
 
 def _rig_for(log: Log, params: str | os.PathLike | None) -> tuple[PneumaticRig | ChemofluidicRig, dict[str, Any]]:

@@ -124,23 +124,33 @@ class ObserverRun:
         return out
 
 
+def hold_missing(values: np.ndarray) -> np.ndarray:
+    """``values`` with each NaN replaced by the previous finite sample (the first finite one at the start).
+
+    All-NaN input is returned unchanged.
+    """
+    bad = ~np.isfinite(values)
+    if not bad.any() or bad.all():
+        return values
+    idx = np.where(~bad, np.arange(values.size), 0)
+    np.maximum.accumulate(idx, out=idx)  # forward hold
+    out = values[idx]
+    first = int(np.argmax(~bad))
+    out[:first] = values[first]  # backward hold at the start
+    return out
+
+
 def _filled(log: Log, name: str, warnings: list[str]) -> np.ndarray | None:
     """The channel with NaN samples held from the neighbours; None if absent or all NaN."""
     if not log.has(name):
         return None
     values = log.channel(name)
     bad = ~np.isfinite(values)
-    if not bad.any():
-        return values
     if bad.all():
         return None
-    idx = np.where(~bad, np.arange(values.size), 0)
-    np.maximum.accumulate(idx, out=idx)  # forward hold
-    out = values[idx]
-    first = int(np.argmax(~bad))
-    out[:first] = values[first]  # backward hold at the start
-    warnings.append(f"observe: {int(bad.sum())} missing samples of {name} held from the previous sample")
-    return out
+    if bad.any():
+        warnings.append(f"observe: {int(bad.sum())} missing samples of {name} held from the previous sample")
+    return hold_missing(values)
 
 
 def observer_inputs(log: Log, rig: PneumaticRig | ChemofluidicRig, derivatives: str = "estimated",

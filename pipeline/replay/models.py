@@ -57,6 +57,7 @@ from pipeline.errors import BadInputError
 from pipeline.log import Log
 from pipeline.observe._ode import advance_chamber, orifice_constants
 from pipeline.observe.energy import chemofluidic_observer_constants, energy_observer_chemofluidic, held_volumes
+from pipeline.observe.offline import hold_missing as _held
 from pipeline.observe.offline import observer_inputs
 from pipeline.physics.catalyst import catalyst_pack_step
 from pipeline.physics.chamber import energy_pressure_rate
@@ -329,17 +330,6 @@ def _first_finite(log: Log, name: str) -> float | None:
     values = log.channel(name)
     ok = np.flatnonzero(np.isfinite(values))
     return float(values[ok[0]]) if ok.size else None
-
-
-def _held(values: np.ndarray) -> np.ndarray:
-    bad = ~np.isfinite(values)
-    if not bad.any():
-        return values
-    idx = np.where(~bad, np.arange(values.size), 0)
-    np.maximum.accumulate(idx, out=idx)
-    out = values[idx]
-    out[: int(np.argmax(~bad))] = values[int(np.argmax(~bad))]
-    return out
 
 
 def replay_log(log: Log, rig: PneumaticRig | ChemofluidicRig, *, kind: str | None = None,
