@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from pipeline import __version__
-from pipeline.errors import EXIT_BAD_INPUT, EXIT_CRITERION_FAILED, EXIT_OK, PipelineError
+from pipeline.errors import EXIT_BAD_INPUT, EXIT_CRITERION_FAILED, EXIT_INTERNAL, EXIT_OK, PipelineError
 
 
 def _fmt_metric(metrics: dict, key: str, unit: str, display: str, digits: int = 2) -> str:
@@ -93,6 +93,64 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _display(value, unit: str, shown_unit: str) -> str:
+    """A criterion's value or threshold (scalar or [low, high]) in display units."""
+    from pipeline.units import ureg
+
+    def one(v):
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            return str(v)
+        if unit and shown_unit != unit:
+            v = ureg.Quantity(v, unit).to(shown_unit).magnitude
+        return f"{v:.4g}"
+
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(one(v) for v in value) + "]"
+    return one(value)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from pipeline.run import run_log
+
+    initial = args.initial_pressure
+    if initial is not None:
+        from pipeline.units import to_si
+
+        initial = float(to_si(initial, args.initial_pressure_unit, expect="Pa"))
+    result = run_log(args.log, args.output, params=args.params, config=args.config, criteria=args.criteria,
+                     derivatives=args.derivatives, initial_pressure=initial if initial is not None else 101325.0,
+                     partner=args.partner, valve_source=args.valve_source)
+    crit = result.summary.get("criteria", [])
+    for c in crit:
+        mark = {True: "PASS", False: "FAIL", None: "skip"}[c.get("passed")]
+        if c.get("passed") is None:
+            detail = c.get("reason", "")
+        else:
+            unit = c.get("unit") or ""
+            shown_unit = "kPa" if unit == "Pa" else unit
+            value, thr = _display(c.get("value"), unit, shown_unit), _display(c.get("threshold"), unit, shown_unit)
+            detail = f"{value} {shown_unit} (limit {thr} {shown_unit}; {c.get('source', '')})"
+        print(f"{mark:4s}  {c.get('name', '?'):40s} {detail}")
+    passed = sum(c.get("passed") is True for c in crit)
+    failed = sum(c.get("passed") is False for c in crit)
+    print(f"{passed} passed, {failed} failed; outputs in {args.output}")
+    return EXIT_CRITERION_FAILED if result.status else EXIT_OK
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from pipeline.replay.identify import identify_to_file
+
+    what = tuple(args.what) if args.what else None
+    result, path = identify_to_file(args.log, args.output, args.rig, what=what)
+    for p in result.parameters.values():
+        nominal = "" if p.nominal is None else f"  (rig: {p.nominal:.6g})"
+        print(f"{p.name:32s} {p.value:.6g} +/- {p.std:.2g}{nominal}")
+    for w in result.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"wrote {path}; use it with `python -m pipeline run LOG --params {path}`")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m pipeline",
@@ -120,6 +178,36 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--json", action="store_true", help="machine-readable output")
     ins.set_defaults(func=_cmd_inspect)
 
+    run = sub.add_parser("run", help="audit one log: observers offline, model replay, tracking, pass/fail criteria",
+                         description="Ingest, condition, run every observer offline, replay the plant model, "
+                                     "compute the audit and tracking metrics and the pass/fail criteria; write "
+                                     "OUT/summary.json, OUT/derived.parquet and OUT/derived.mcap.",
+                         epilog="Exit codes: 0 all criteria pass, 1 a criterion failed, 2 bad input.")
+    run.add_argument("log", help="the log file (.mcap, .csv)")
+    run.add_argument("-o", "--output", required=True, help="output folder")
+    run.add_argument("--params", help="rig parameter file (e.g. written by `identify`) used instead of the log's rig")
+    run.add_argument("--config", help="rig config (TOML) mapping foreign topics/columns to channels")
+    run.add_argument("--criteria", help="TOML file with a [criteria] table overriding the default thresholds")
+    run.add_argument("--derivatives", choices=("estimated", "logged"), default="estimated",
+                     help="velocity/acceleration fed to the observers: zero-lag estimates or the logged analog signals")
+    run.add_argument("--initial-pressure", type=float, default=None,
+                     help="observers' initial pressure (default: atmospheric)")
+    run.add_argument("--initial-pressure-unit", default="Pa", help="unit of --initial-pressure (pint, e.g. kPa, psi)")
+    run.add_argument("--partner", help="the sensors/observer partner log (default: found by name beside LOG)")
+    run.add_argument("--valve-source", choices=("auto", "valve_area", "spool_position"), default="auto",
+                     help="where the observers take the valve opening from")
+    run.set_defaults(func=_cmd_run)
+
+    ide = sub.add_parser("identify", help="fit the observer's parameters from a run with pressure sensors",
+                         description="Least-squares identification of the valve discharge coefficient, friction "
+                                     "(pneumatic) or the catalyst-pack area (chemofluidic) from a log with "
+                                     "pressure sensors; writes a rig parameter file for `run --params`.")
+    ide.add_argument("log", help="a log with measured chamber pressures")
+    ide.add_argument("-o", "--output", required=True, help="parameter file to write (TOML)")
+    ide.add_argument("--rig", help="base rig name or file (default: the log's rig)")
+    ide.add_argument("--what", nargs="*", help="parameters to fit (default: all the data support)")
+    ide.set_defaults(func=_cmd_identify)
+
     ben = sub.add_parser("bench", help="speed and accuracy benchmarks, each beside a baseline from the same run",
                          description="Run the benchmark suite; every figure is printed beside its baseline "
                                      "measured in the same run, and the ratio. Results go to a JSON file.")
@@ -143,3 +231,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PipelineError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except BrokenPipeError:  # output piped into `head`: not an error of ours
+        return EXIT_OK
+    except Exception as exc:  # a bug: say so in one line, keep the traceback for a report
+        import traceback
+
+        trace = traceback.format_exc()
+        print(f"internal error ({type(exc).__name__}: {exc}); please report it with the traceback below",
+              file=sys.stderr)
+        print(trace, file=sys.stderr)
+        return EXIT_INTERNAL

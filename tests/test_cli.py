@@ -79,3 +79,32 @@ def test_bench_lists_areas(capsys):
 
 def test_bench_unknown_area(capsys):
     assert main(["bench", "nope", "--workdir", "/tmp"]) == EXIT_BAD_INPUT
+
+
+def test_run_and_identify_commands(tmp_path, capsys):
+    """`identify` writes a parameter file that `run --params` reads; `run` exits 0/1 by its criteria."""
+    import json
+    from pathlib import Path
+
+    from pipeline.physics.params import load_rig
+
+    data = Path(__file__).resolve().parents[1] / "datasets"
+    params = tmp_path / "identified.toml"
+    assert main(["identify", str(data / "pneu_sine_2hz_sensors.mcap"), "-o", str(params)]) == 0
+    rig = load_rig(params)
+    assert 0.3 < rig.valve.discharge_coefficient < 1.0
+    out = tmp_path / "run"
+    code = main(["run", str(data / "pneu_sine_2p5hz_observer.mcap"), "-o", str(out), "--params", str(params)])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == (1 if summary["status"] else 0)
+    assert (out / "derived.parquet").is_file() and (out / "derived.mcap").is_file()
+    text = capsys.readouterr().out
+    assert "passed" in text and "failed" in text
+
+
+def test_run_bad_input_exit_2(tmp_path, capsys):
+    bad = tmp_path / "x.csv"
+    bad.write_text("time [s],position [m]\n0,0.1\n0.001,abc\n")
+    assert main(["run", str(bad), "-o", str(tmp_path / "out")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "line 3" in err and err.count("\n") == 1
