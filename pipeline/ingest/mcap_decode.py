@@ -926,6 +926,11 @@ def _py_column(values: list[Any], leaf: Leaf) -> Column:
 
 def _cast_numbers(data: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """float64 of JSON number texts (already grammar-checked) in one pyarrow call."""
+    n = offsets.size - 1
+    if n <= 16:  # a pyarrow call costs ~15 us: float() is quicker for a handful
+        text = data.tobytes()
+        bounds = offsets.tolist()
+        return np.array([float(text[bounds[k] : bounds[k + 1]]) for k in range(n)], dtype=np.float64)
     import pyarrow as pa
     import pyarrow.compute as pc
 

@@ -468,11 +468,13 @@ def find_chunk_record(buf, start, remaining_after_buf):
 def find_record_chain(buf, start, min_chain, at_eof):
     """First offset >= ``start`` from which ``min_chain`` consecutive records parse.
 
-    For resynchronising inside an unchunked data section (no Chunk record to
-    look for): a record here is a known opcode (0x01..0x0F) with a length that
-    fits in ``buf``; Message records need their 22-byte header.  A chain that
-    ends exactly at the end of ``buf`` also counts when ``at_eof``.
-    Returns -1 if there is none.
+    For resynchronising where no Chunk record follows (unchunked files, damage
+    among the records before the first chunk): a record here is a known
+    opcode (0x01..0x0F) with a length that fits in ``buf``; Message records
+    need their 22-byte header.  A chain that ends at the end of the file, or
+    at the end magic just before it, also counts when ``at_eof``.  Random or
+    compressed bytes pass this with odds of ~2**-40 per record (the length's
+    high bytes must be zero).  Returns -1 if there is none.
     """
     n = buf.size
     for i in range(start, n - 9):
@@ -483,7 +485,8 @@ def find_record_chain(buf, start, min_chain, at_eof):
         k = 0
         good = True
         while k < min_chain:
-            if pos == n and at_eof:
+            if at_eof and (pos == n or (pos == n - 8 and buf[pos] == 0x89 and buf[pos + 1] == 0x4D
+                                        and buf[pos + 2] == 0x43 and buf[pos + 3] == 0x41 and buf[pos + 4] == 0x50)):
                 break
             if n - pos < 9:
                 good = False

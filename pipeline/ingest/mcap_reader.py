@@ -276,6 +276,8 @@ class _McapFile:
         self.n_messages = 0
         self.top_level_messages = False
         self.crc_chain = True  # the running CRC covers every byte so far
+        self.chain_resynced = False  # resynchronised on plain records (no chunk followed)
+        self.seen_chunk = False
         self.data_end = False
 
     # -- io
@@ -310,6 +312,8 @@ class _McapFile:
         self._walk()
         if self.pending:
             self._resolve_pending()
+        for cid, ch in self.summary_channels.items():  # topics registered without messages
+            self.channels.setdefault(cid, ch)
         return self._result()
 
     def _walk(self) -> None:
@@ -344,6 +348,8 @@ class _McapFile:
                 if in_summary:
                     self._cut(pos, "summary")
                     return
+                if op == K.OP_CHUNK:
+                    self.seen_chunk = True
                 if op == K.OP_CHUNK and self._partial_chunk(pos, length):
                     return  # a cut inside the last chunk: salvaged its prefix
                 new = self._resync(pos, f"record at byte {pos} claims {length} bytes, past the end of the file",
@@ -381,10 +387,17 @@ class _McapFile:
                 if stop == 0:  # cannot happen (the first record fits), but never loop forever
                     stop = 9 + length
                 crc = zlib.crc32(memoryview(block)[:stop], crc)
-                self._unit(buf, ops, offs, lens, ("run", pos, int(stop)))
+                if self.chain_resynced and self.seen_chunk:
+                    n_msg = int(np.count_nonzero(ops == K.OP_MESSAGE))
+                    if n_msg or np.any((ops == K.OP_SCHEMA) | (ops == K.OP_CHANNEL)):
+                        self.warnings.append(f"{n_msg} message records at byte {pos} after a resynchronisation "
+                                             "skipped: they may be the inside of a damaged chunk (unverifiable)")
+                else:
+                    self._unit(buf, ops, offs, lens, ("run", pos, int(stop)))
                 pos += int(stop)
                 continue
             if op == K.OP_CHUNK:
+                self.seen_chunk = True
                 record = self._read(pos, 9 + length)
                 crc = zlib.crc32(record, crc)
                 if not self._chunk(pos, memoryview(record)[9:], partial=False):
@@ -464,7 +477,7 @@ class _McapFile:
         tail = self._read(end, 8)
         if tail != MAGIC:
             if len(tail) < 8 and MAGIC.startswith(tail):
-                self._cut(end + len(tail), "end magic")
+                self._cut(end, "end magic")
             else:
                 self.truncated = f"the end magic is invalid at byte {end}"
                 self.warnings.append(f"end magic invalid at byte {end}: treated as a truncated file"
@@ -486,8 +499,9 @@ class _McapFile:
                 "end magic": "; the data section was complete, only the end magic is cut"}[where]
         if where == "data" and self.data_end:
             note = ""
-        self.truncated = f"the file ends at byte {pos} ({where})"
-        self.warnings.append(f"file truncated at byte {pos} of {self.size}{note}")
+        self.truncated = f"the file ends at byte {self.size} ({where} section)"
+        inside = f", inside the record at byte {pos}" if pos < self.size else ""
+        self.warnings.append(f"file truncated at byte {self.size}{inside}{note}")
 
     # -- chunks
     def _chunk(self, pos: int, body: memoryview, partial: bool, only_ids: set[int] | None = None) -> bool:
@@ -547,7 +561,7 @@ class _McapFile:
         except _Malformed:
             # the cut is inside the chunk header (40 + len(compression) + 8 bytes): nothing of it is readable
             if len(body) < 64:
-                self._cut(pos + 9 + len(body), "data")
+                self._cut(pos, "data")
                 self.segments.append(_Segment(False, None, None, f"chunk at byte {pos}: cut in its header", True))
                 return True
             return False
@@ -556,17 +570,27 @@ class _McapFile:
         before = self.n_messages
         self._chunk(pos, body, partial=True)
         got = self.n_messages - before
-        self._cut(pos + 9 + len(body), "data")
+        self._cut(pos, "data")
         self.warnings.append(f"chunk at byte {pos} is cut: {got} whole messages of it recovered "
                              f"(its header says messages up to {hdr.end_ns} ns)")
         self.segments.append(_Segment(False, None, hdr.end_ns, f"chunk at byte {pos}: cut by the end of the file", True))
         return True
 
     def _resync(self, pos: int, reason: str, truncation_if_none: bool = False) -> int | None:
-        """Next plausible record start after damage at ``pos``; None if there is none."""
+        """Next plausible record start after damage at ``pos``; None if there is none.
+
+        The next self-consistent Chunk record wins (its contents are then
+        CRC-checked).  Only where no chunk follows is a chain of plain records
+        accepted (an unchunked file, or the DataEnd/summary after the last
+        chunk); in a file that has chunks, Message/Schema/Channel records
+        found that way are skipped, because they may be the inside of a
+        damaged uncompressed chunk, whose CRC can no longer be checked.
+        """
         self.crc_chain = False
         start = pos + 1
         overlap = 64
+        chain_at: int | None = None
+        new: int | None = None
         while start < self.size:
             block = self._read(start, BLOCK_SIZE)
             if not block:
@@ -574,17 +598,24 @@ class _McapFile:
             buf = np.frombuffer(block, np.uint8)
             after = self.size - (start + len(block))
             i = int(K.find_chunk_record(buf, 0, after))
-            j = int(K.find_record_chain(buf, 0, 8, after == 0)) if self.top_level_messages else -1
-            cands = [c for c in (i, j) if c >= 0]
-            if cands:
-                new = start + min(cands)
-                self.corrupt.append(reason)
-                self.segments.append(_Segment(False, None, None, f"{reason}; bytes {pos}..{new} skipped"))
-                self.warnings.append(f"{reason}: resynchronised at byte {new} ({new - pos} bytes skipped)")
-                return new
+            if i >= 0:
+                new = start + i
+                break
+            if chain_at is None:
+                j = int(K.find_record_chain(buf, 0, 8, after == 0))
+                if j >= 0:
+                    chain_at = start + j
             if after == 0:
                 break
             start += len(block) - overlap
+        if new is None and chain_at is not None:
+            new = chain_at
+            self.chain_resynced = True
+        if new is not None:
+            self.corrupt.append(reason)
+            self.segments.append(_Segment(False, None, None, f"{reason}; bytes {pos}..{new} skipped"))
+            self.warnings.append(f"{reason}: resynchronised at byte {new} ({new - pos} bytes skipped)")
+            return new
         if truncation_if_none:
             self._cut(pos, "data")
             self.segments.append(_Segment(False, None, None, f"record at byte {pos} cut by the end of the file", True))
