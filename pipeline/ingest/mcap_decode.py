@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -615,7 +614,12 @@ def _payload_times(dec: TopicDecoder, tcol: Column, stamps: np.ndarray, leaf: Le
     counts = tcol.counts if tcol.counts is not None else np.ones(stamps.size, np.int64)
     msg_of_sample = np.repeat(np.arange(stamps.size), counts)
     units = [unit] if unit else ["s", "ms", "us", "ns"]
-    bases = [base] if base != AUTO else ["absolute", "message", "start"]
+    if base != AUTO:
+        bases = [base]
+    elif tcol.counts is None:  # one time per message: offsets from log_time make no sense
+        bases = ["absolute", "start"]
+    else:
+        bases = ["absolute", "message", "start"]
     values, valid = tcol.values, tcol.valid.copy()
     finite = np.isfinite(values.astype(np.float64))
     valid &= finite
@@ -657,17 +661,31 @@ def _times_ns(values: np.ndarray, valid: np.ndarray, counts: np.ndarray, msg_of_
 
 
 def _choose_time_base(values, valid, counts, msg_of_sample, stamps, units, bases):
-    """(unit, base) whose first/last sample of each message best bracket its log_time."""
+    """(unit, base) of a time field, judged against log_time on up to 512 messages.
+
+    Score of a reading: the median distance of each message's log_time from
+    the span [first, last] of its sample times.  Rules, in order:
+
+    1. ``absolute`` in the first unit that scores within 1 s: a payload clock
+       that agrees with log_time to a second is the same clock (a constant
+       publish delay is a real latency, not an offset to remove);
+    2. ``message`` (offsets from log_time) within 1 s, if the offsets do not
+       drift from message to message (the first sample's offset varies by
+       less than two batch spans): times counted from the start of the
+       recording, or read in the wrong unit, would otherwise pass for offsets;
+    3. otherwise the best score of all readings (``start`` aligns the first
+       sample with the first log_time: one fitted constant).
+    """
     m = stamps.size
     if m == 0 or not valid.any():
         return (units[0], bases[0]), None
     pick = np.unique(np.linspace(0, m - 1, min(m, 512)).astype(np.int64))
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    best, best_score = None, None
+    scores: dict[tuple[str, str], tuple[float, bool]] = {}
     for unit in units:
         for base in bases:
             ns = _times_ns(values, valid, counts, msg_of_sample, stamps, unit, base)
-            d = []
+            d, first_offsets, spans = [], [], []
             for j in pick:
                 seg = ns[starts[j] : starts[j] + counts[j]]
                 seg = seg[seg != _NS_MIN]
@@ -675,12 +693,31 @@ def _choose_time_base(values, valid, counts, msg_of_sample, stamps, units, bases
                     continue
                 lo, hi = int(seg.min()), int(seg.max())
                 d.append(max(0, lo - int(stamps[j]), int(stamps[j]) - hi))
+                first_offsets.append(int(seg[0]) - int(stamps[j]))
+                spans.append(hi - lo)
             if not d:
                 continue
-            score = float(np.median(d))
-            if best_score is None or score < best_score * 0.999 - 1.0:  # earlier candidates win ties
-                best, best_score = (unit, base), score
-    return best or (units[0], bases[0]), best_score
+            # offsets from log_time vary within a batch span (a constant latency is fine; 1 us for
+            # rounding), and a batch spans about the spacing of the batches (else the unit is wrong)
+            steady = max(first_offsets) - min(first_offsets) <= 2 * max(spans) + 1_000
+            good_stamps = stamps[pick][stamps[pick] >= 0]
+            if steady and good_stamps.size >= 2:
+                spacing = float(np.median(np.diff(good_stamps))) / max(1.0, float(np.median(np.diff(pick))))
+                span = float(np.median(spans))
+                steady = spacing > 0 and 0.3 <= span / spacing * (np.median(counts) / max(np.median(counts) - 1, 1)) <= 3.0
+            scores[(unit, base)] = (float(np.median(d)), steady)
+    if not scores:
+        return (units[0], bases[0]), None
+    for unit in units:
+        score = scores.get((unit, "absolute"))
+        if score is not None and score[0] <= TIME_MISMATCH_WARN_NS:
+            return (unit, "absolute"), score[0]
+    for unit in units:
+        score = scores.get((unit, "message"))
+        if score is not None and score[0] <= TIME_MISMATCH_WARN_NS and score[1]:
+            return (unit, "message"), score[0]
+    best = min(scores, key=lambda key: scores[key][0])  # dicts keep order: earlier readings win ties
+    return best, scores[best][0]
 
 
 # ------------------------------------------------------------------ JSON
@@ -826,11 +863,14 @@ class JsonDecoder(TopicDecoder):
         import pyarrow as pa
         import pyarrow.json as pj
 
-        text = K.compact_lines(batch.buf, batch.pay_off[rows], batch.pay_len[rows])
+        lengths = batch.pay_len[rows]
+        text = K.compact_lines(batch.buf, batch.pay_off[rows], lengths)
+        # blocks of ~256 kB are parsed in parallel; a block must hold the longest line
+        block = int(max(1 << 18, 2 * (int(lengths.max()) + 1)))
         try:
             table = pj.read_json(
                 pa.BufferReader(pa.py_buffer(text)),
-                read_options=pj.ReadOptions(use_threads=False, block_size=max(1 << 16, int(text.size) + 1)),
+                read_options=pj.ReadOptions(use_threads=True, block_size=block),
                 parse_options=pj.ParseOptions(explicit_schema=self._arrow_schema, unexpected_field_behavior="ignore"),
             )
         except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError, OverflowError):
@@ -1002,9 +1042,6 @@ def _arrow_leaf(table, leaf: Leaf) -> Column | None:
 
 
 # ------------------------------------------------------------------ protobuf
-
-_FD = None  # google.protobuf.descriptor.FieldDescriptor, imported lazily
-
 
 def _pb_kind(fd) -> int | None:
     """numba kernel kind of a numeric protobuf field, None otherwise."""
@@ -1326,5 +1363,3 @@ def message_class_from_schema(name: str, data: bytes):
         raise ValueError(f"message type {name!r} not in the schema") from exc
     return message_factory.GetMessageClass(desc)
 
-
-_ = re  # (kept for future name patterns)

@@ -73,7 +73,6 @@ from pipeline.ingest.mcap_decode import (
     SourceOut,
     TopicDecoder,
     message_class_from_schema,
-    time_text,
 )
 from pipeline.ingest.mcap_mapping import McapMapping, as_mapping
 from pipeline.ingest.raw import Gap, RawChannel, RawLog, SourceInfo, worst_completeness

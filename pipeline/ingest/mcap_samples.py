@@ -23,7 +23,6 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
@@ -197,4 +196,3 @@ def sample_units(layout: str, channels: Sequence[tuple[str, str]] = SAMPLE_CHANN
 __all__ = ["COMPRESSIONS", "ENCODINGS", "LAYOUTS", "SAMPLE_CHANNELS", "START_NS", "sample_protobuf_classes",
            "sample_units", "sample_values", "write_sample_mcap"]
 
-_ = Path

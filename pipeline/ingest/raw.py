@@ -91,7 +91,10 @@ class RawLog:
             what the reader found and, for native files, what the writer
             recorded).
         warnings: human-readable notes (salvage, skipped messages, ...).
-        kept: time ranges [s] of the data kept, in order, ``(start, end)``.
+        kept: time ranges [s] of the data kept, in file order, ``(start, end)``:
+            the message log_time ranges of consecutive kept chunks (a lost
+            chunk splits a range), the outer ends widened to the first and
+            last sample (a batch's samples can follow its log_time).
         gaps: ranges lost inside or after the kept data (CRC failures, damage).
         time_origin_ns: the file-clock instant [ns] of ``time == 0``:
             ``metadata["start_time_ns"]`` for native files (0 when absent),

@@ -359,3 +359,31 @@ def test_sample_protobuf_classes_are_valid_schemas():
 
     cls = message_class_from_schema("rig.Sample", fds)
     assert cls.FromString(sample(a=1.0, b=2.0).SerializeToString()).b == 2.0
+
+
+def test_time_field_readings(tmp_path):
+    """Unit and base of a payload time field, decided against log_time (see _choose_time_base)."""
+    n = 20
+    late = START_NS + np.arange(n) * 1_000_000 + 3_000_000  # published 3 ms after the sample
+    # epoch seconds on the log_time clock: absolute, the 3 ms latency is kept (not fitted away)
+    _write_json(tmp_path / "abs.mcap", "/s", [{"time": (START_NS + k * 1_000_000) / 1e9, "a": k} for k in range(n)], late)
+    raw = read_mcap(tmp_path / "abs.mcap")
+    assert raw.time_origin_ns == START_NS
+    np.testing.assert_allclose(raw.channels["/s"].time, np.arange(n) * 1e-3, atol=5e-7)  # float64 epoch: ~0.2 us
+    # milliseconds since the start (name suffix gives the unit): aligned with the first log_time
+    _write_json(tmp_path / "ms.mcap", "/s", [{"t_ms": float(k), "a": k} for k in range(n)], late)
+    raw = read_mcap(tmp_path / "ms.mcap")
+    assert raw.time_origin_ns == START_NS + 3_000_000
+    np.testing.assert_allclose(raw.channels["/s"].time, np.arange(n) * 1e-3, atol=1e-12)
+    # batches with seconds since the start in a short file: not mistaken for offsets from log_time
+    stamps = START_NS + np.arange(10) * 50_000_000
+    _write_json(tmp_path / "b.mcap", "/s", [{"t": [0.01 * (5 * k + i) for i in range(5)], "a": list(range(5 * k, 5 * k + 5))}
+                                           for k in range(10)], stamps)
+    raw = read_mcap(tmp_path / "b.mcap")
+    np.testing.assert_allclose(raw.channels["/s"].time, np.arange(50) * 0.01, atol=1e-9)
+    assert not any("does not match log_time" in w for w in raw.warnings)
+    # a time field on another clock entirely is used, with a warning
+    _write_json(tmp_path / "far.mcap", "/s", [{"t": 5000.0 + k * 1e-3, "a": k} for k in range(n)],
+                START_NS + np.arange(n) * 7_000_000_000)
+    raw = read_mcap(tmp_path / "far.mcap")
+    assert any("does not match log_time" in w for w in raw.warnings)
