@@ -9,6 +9,7 @@ ratio against a baseline run side by side, never by a timed unit test.
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 import platform
 import time
@@ -53,7 +54,8 @@ def run_suite(workdir: str | Path, areas: list[str] | None = None, scale: float 
         t0 = time.perf_counter()
         area_dir = workdir / area
         area_dir.mkdir(exist_ok=True)
-        result = func(area_dir, scale=scale)
+        takes_workdir = "workdir" in inspect.signature(func).parameters
+        result = func(area_dir, scale=scale) if takes_workdir else func(scale=scale)
         result = dict(result)
         result.setdefault("wall_time_s", time.perf_counter() - t0)
         results[area] = result
