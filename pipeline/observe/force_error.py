@@ -84,6 +84,33 @@ DEFAULT_GAIN_RATE_LIMIT = 2000.0
 
 
 @njit(cache=True)
+def _phi1_2x2(a11, a12, a21, a22, b1, b2):
+    """phi1(A) b for the 2x2 matrix A (same result as :func:`pipeline.observe._ode.phi1_times_2x2`
+    to ~1e-15 relative, cheaper).
+
+    Where ||A||_inf <= 0.5 (almost every sub-step at 1 kHz) only the vector
+    series w = sum A^k b/(k+1)! is needed, summed until the term is below
+    1e-17 of the sum (at most 16 terms); elsewhere the scaling-and-squaring
+    routine of :mod:`._ode`.  Deterministic (no fastmath).
+    """
+    norm = max(abs(a11) + abs(a12), abs(a21) + abs(a22))
+    if norm > 0.5:
+        return phi1_times_2x2(a11, a12, a21, a22, b1, b2)
+    w1, w2 = b1, b2
+    u1, u2 = b1, b2
+    for k in range(1, 17):
+        c = 1.0 / (k + 1)
+        v1 = (a11 * u1 + a12 * u2) * c
+        v2 = (a21 * u1 + a22 * u2) * c
+        u1, u2 = v1, v2
+        w1 += u1
+        w2 += u2
+        if abs(u1) + abs(u2) <= 1e-17 * (abs(w1) + abs(w2)):
+            break
+    return w1, w2
+
+
+@njit(cache=True)
 def force_error_gains(va, vb, va_dot, vb_dot, area_a, area_b, gamma, split=-1.0):
     """Observer gains (k1, k2) [Pa/(N s)] of Ch. III eq. (10), from eq. (18) (module docstring).
 
@@ -170,14 +197,14 @@ def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma,
         hard = False
         if fmax * t_left <= LOCAL_TOL:
             h = t_left
-            da, db = phi1_times_2x2(h * j11, h * j12, h * j21, h * j22, h * fa, h * fb)
+            da, db = _phi1_2x2(h * j11, h * j12, h * j21, h * j22, h * fa, h * fb)
         else:
             hard = eff > 0.0 and (abs(fa) * h > 0.25 * abs(pa - port_a) or abs(fb) * h > 0.25 * abs(pb - port_b))
             if not hard:
                 err = max(abs(f2a) * fa * fa, abs(f2b) * fb * fb) * h * h * h / 6.0
                 if err > LOCAL_TOL and h > h_min:
                     h = max(0.9 * h * (LOCAL_TOL / err) ** (1.0 / 3.0), h_min)
-                da, db = phi1_times_2x2(h * j11, h * j12, h * j21, h * j22, h * fa, h * fb)
+                da, db = _phi1_2x2(h * j11, h * j12, h * j21, h * j22, h * fa, h * fb)
                 if eff > 0.0:
                     pca = oc.critical_ratio * port_a if pa <= port_a else port_a / oc.critical_ratio
                     pcb = oc.critical_ratio * port_b if pb <= port_b else port_b / oc.critical_ratio
@@ -186,7 +213,7 @@ def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma,
             while True:
                 sa = _flow_slope(pa, fa, j11 + k1 * aa, h, va, dva, eff, port_a, oc, grt, gamma)
                 sb = _flow_slope(pb, fb, j22 - k2 * ab, h, vb, dvb, eff, port_b, oc, grt, gamma)
-                pa1, pb1 = phi1_times_2x2(h * (sa - k1 * aa), h * j12, h * j21, h * (sb + k2 * ab), h * fa, h * fb)
+                pa1, pb1 = _phi1_2x2(h * (sa - k1 * aa), h * j12, h * j21, h * (sb + k2 * ab), h * fa, h * fb)
                 pa1 = max(pa + pa1, PRESSURE_FLOOR)
                 pb1 = max(pb + pb1, PRESSURE_FLOOR)
                 na0, _, _ = chamber_rhs(pa, va, dva, eff, port_a, oc, grt, gamma, 0.0, 0.0, 1.0)
@@ -197,7 +224,7 @@ def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma,
                     sa = (na1 - na0) / (pa1 - pa)
                 if pb1 != pb:
                     sb = (nb1 - nb0) / (pb1 - pb)
-                da, db = phi1_times_2x2(h * (sa - k1 * aa), h * j12, h * j21, h * (sb + k2 * ab), h * fa, h * fb)
+                da, db = _phi1_2x2(h * (sa - k1 * aa), h * j12, h * j21, h * (sb + k2 * ab), h * fa, h * fb)
                 err = max(abs(pa + da - pa1), abs(pb + db - pb1))
                 if err <= LOCAL_TOL or h <= h_min:
                     break
@@ -210,7 +237,7 @@ def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma,
         h = 2.0 * h
     fa, fb, j11, j12, j21, j22, _, _ = _pair_rhs(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt,
                                                   gamma, k1, k2, force, aa, ab)
-    da, db = phi1_times_2x2(t_left * j11, t_left * j12, t_left * j21, t_left * j22, t_left * fa, t_left * fb)
+    da, db = _phi1_2x2(t_left * j11, t_left * j12, t_left * j21, t_left * j22, t_left * fa, t_left * fb)
     return max(pa + da, PRESSURE_FLOOR), max(pb + db, PRESSURE_FLOOR)
 
 

@@ -191,3 +191,24 @@ def test_force_error_observer_converges_on_the_nominal_adiabatic_plant():
 
     ea, _ = energy_observer_pneumatic(t, states[:, 0], states[:, 1], area, rig.supply_pressure, rig)
     assert np.abs(ea - states[:, 2])[late].max() > 10e3
+
+
+def test_fast_2x2_phi1_matches_the_scaling_and_squaring_routine():
+    """The force-error kernel's phi1(A) b agrees with _ode.phi1_times_2x2 and with scipy's expm."""
+    from scipy.linalg import expm
+
+    from pipeline.observe._ode import phi1_times_2x2
+    from pipeline.observe.force_error import _phi1_2x2
+
+    rng = np.random.default_rng(3)
+    for scale in (1e-6, 1e-3, 0.1, 0.45, 2.0, 40.0):
+        for _ in range(50):
+            a = rng.normal(scale=scale, size=(2, 2))
+            b = rng.normal(size=2)
+            got = np.array(_phi1_2x2(a[0, 0], a[0, 1], a[1, 0], a[1, 1], b[0], b[1]))
+            slow = np.array(phi1_times_2x2(a[0, 0], a[0, 1], a[1, 0], a[1, 1], b[0], b[1]))
+            big = np.zeros((3, 3))
+            big[:2, :2], big[:2, 2] = a, b
+            ref = expm(big)[:2, 2]
+            tol = 1e-13 * max(1.0, np.abs(ref).max())
+            assert np.abs(got - slow).max() <= tol and np.abs(got - ref).max() <= 1e3 * tol
