@@ -73,11 +73,11 @@ import numpy as np
 from numba import njit
 
 from ..errors import BadInputError
-from ..physics.params import PneumaticRig
+from ..physics.params import ChemofluidicRig, PneumaticRig
 from . import _inputs
-from ._ode import (LOCAL_TOL, MAX_SUBSTEPS, PRESSURE_FLOOR, chamber_rhs, orifice_constants,
+from ._ode import (LOCAL_TOL, MAX_SUBSTEPS, PRESSURE_FLOOR, _heat, chamber_rhs, orifice_constants,
                    phi1_times_2x2, port_flow)
-from .energy import held_volumes
+from .energy import HEAT_LOSS_RAMP, chemofluidic_observer_constants, held_volumes
 
 #: Default bound on the correction rate max(|k1|, |k2|) max(A_a, A_b) [1/s].
 DEFAULT_GAIN_RATE_LIMIT = 2000.0
@@ -159,16 +159,16 @@ def bounded_gains(va, vb, va_dot, vb_dot, area_a, area_b, gamma, rate_limit, spl
 
 
 @njit(cache=True)
-def _pair_rhs(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma, k1, k2, force, aa, ab):
+def _pair_rhs(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma, qh, qf, qr, k1, k2, force, aa, ab):
     """f, Jacobian and d2f_i/dP_i^2 of the two coupled observer chambers."""
-    na, ja, f2a = chamber_rhs(pa, va, dva, eff, port_a, oc, grt, gamma, 0.0, 0.0, 1.0)
-    nb, jb, f2b = chamber_rhs(pb, vb, dvb, eff, port_b, oc, grt, gamma, 0.0, 0.0, 1.0)
+    na, ja, f2a = chamber_rhs(pa, va, dva, eff, port_a, oc, grt, gamma, qh, qf, qr)
+    nb, jb, f2b = chamber_rhs(pb, vb, dvb, eff, port_b, oc, grt, gamma, qh, qf, qr)
     df = force - (aa * pa - ab * pb)
     return (na + k1 * df, nb + k2 * df, ja - k1 * aa, k1 * ab, -k2 * aa, jb + k2 * ab, f2a, f2b)
 
 
 @njit(cache=True)
-def _flow_slope(p, f_i, j_own, h, va, dv, eff, port, oc, grt, gamma):
+def _flow_slope(p, f_i, j_own, h, va, dv, eff, port, oc, grt, gamma, qh, qf, qr):
     """Chamber-own slope for the predictor: the tangent ``j_own``, or taken |f| h from the port
     when the step travels further than that (see :func:`pipeline.observe._ode._secant_step`)."""
     gap = p - port
@@ -179,11 +179,12 @@ def _flow_slope(p, f_i, j_own, h, va, dv, eff, port, oc, grt, gamma):
     if gap == 0.0 and f_i < 0.0:
         side = -1.0
     _, dm, _ = port_flow(port + side * travel, port, eff, oc)
-    return (grt * dm - gamma * dv) / va
+    _, dq = _heat(p, qh, qf, qr)
+    return (grt * dm - gamma * dv - dq) / va
 
 
 @njit(cache=True)
-def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma, k1, k2, force, aa, ab, dt):
+def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma, qh, qf, qr, k1, k2, force, aa, ab, dt):
     """Advance both estimates over dt (2x2 version of :func:`pipeline.observe._ode.advance_chamber`)."""
     t_left = dt
     h_min = dt / MAX_SUBSTEPS
@@ -192,7 +193,7 @@ def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma,
         if h > t_left:
             h = t_left
         fa, fb, j11, j12, j21, j22, f2a, f2b = _pair_rhs(pa, pb, va, vb, dva, dvb, eff, port_a, port_b,
-                                                          oc, grt, gamma, k1, k2, force, aa, ab)
+                                                          oc, grt, gamma, qh, qf, qr, k1, k2, force, aa, ab)
         fmax = max(abs(fa), abs(fb))
         hard = False
         if fmax * t_left <= LOCAL_TOL:
@@ -211,15 +212,15 @@ def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma,
                     hard = (pa - pca) * (pa + da - pca) < 0.0 or (pb - pcb) * (pb + db - pcb) < 0.0
         if hard:
             while True:
-                sa = _flow_slope(pa, fa, j11 + k1 * aa, h, va, dva, eff, port_a, oc, grt, gamma)
-                sb = _flow_slope(pb, fb, j22 - k2 * ab, h, vb, dvb, eff, port_b, oc, grt, gamma)
+                sa = _flow_slope(pa, fa, j11 + k1 * aa, h, va, dva, eff, port_a, oc, grt, gamma, qh, qf, qr)
+                sb = _flow_slope(pb, fb, j22 - k2 * ab, h, vb, dvb, eff, port_b, oc, grt, gamma, qh, qf, qr)
                 pa1, pb1 = _phi1_2x2(h * (sa - k1 * aa), h * j12, h * j21, h * (sb + k2 * ab), h * fa, h * fb)
                 pa1 = max(pa + pa1, PRESSURE_FLOOR)
                 pb1 = max(pb + pb1, PRESSURE_FLOOR)
-                na0, _, _ = chamber_rhs(pa, va, dva, eff, port_a, oc, grt, gamma, 0.0, 0.0, 1.0)
-                nb0, _, _ = chamber_rhs(pb, vb, dvb, eff, port_b, oc, grt, gamma, 0.0, 0.0, 1.0)
-                na1, _, _ = chamber_rhs(pa1, va, dva, eff, port_a, oc, grt, gamma, 0.0, 0.0, 1.0)
-                nb1, _, _ = chamber_rhs(pb1, vb, dvb, eff, port_b, oc, grt, gamma, 0.0, 0.0, 1.0)
+                na0, _, _ = chamber_rhs(pa, va, dva, eff, port_a, oc, grt, gamma, qh, qf, qr)
+                nb0, _, _ = chamber_rhs(pb, vb, dvb, eff, port_b, oc, grt, gamma, qh, qf, qr)
+                na1, _, _ = chamber_rhs(pa1, va, dva, eff, port_a, oc, grt, gamma, qh, qf, qr)
+                nb1, _, _ = chamber_rhs(pb1, vb, dvb, eff, port_b, oc, grt, gamma, qh, qf, qr)
                 if pa1 != pa:
                     sa = (na1 - na0) / (pa1 - pa)
                 if pb1 != pb:
@@ -236,14 +237,14 @@ def _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma,
             return pa, pb
         h = 2.0 * h
     fa, fb, j11, j12, j21, j22, _, _ = _pair_rhs(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt,
-                                                  gamma, k1, k2, force, aa, ab)
+                                                  gamma, qh, qf, qr, k1, k2, force, aa, ab)
     da, db = _phi1_2x2(t_left * j11, t_left * j12, t_left * j21, t_left * j22, t_left * fa, t_left * fb)
     return max(pa + da, PRESSURE_FLOOR), max(pb + db, PRESSURE_FLOOR)
 
 
 @njit(cache=True)
 def _force_error_step(pa, pb, x, v, accel, area, ps, dt, cylinder, load, cd, p_atm, oc, grt, gamma,
-                      rate_limit, split):
+                      qh, qf, qr, rate_limit, split):
     va, vb, dva, dvb = held_volumes(x, v, dt, cylinder)
     k1, k2 = bounded_gains(va, vb, dva, dvb, cylinder.area_a, cylinder.area_b, gamma, rate_limit, split)
     force = pressure_force_from_motion(v, accel, p_atm, cylinder, load)
@@ -251,7 +252,7 @@ def _force_error_step(pa, pb, x, v, accel, area, ps, dt, cylinder, load, cd, p_a
         port_a, port_b, eff = ps, p_atm, cd * area
     else:
         port_a, port_b, eff = p_atm, ps, -cd * area
-    return _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma, k1, k2, force,
+    return _advance_pair(pa, pb, va, vb, dva, dvb, eff, port_a, port_b, oc, grt, gamma, qh, qf, qr, k1, k2, force,
                          cylinder.area_a, cylinder.area_b, dt)
 
 
@@ -268,12 +269,12 @@ def force_error_step_pneumatic(pa, pb, x, v, accel, area, ps, dt, rig,
     oc = orifice_constants(gas.gas_constant, gas.temperature, gas.gamma)
     return _force_error_step(pa, pb, x, v, accel, area, ps, dt, rig.cylinder, rig.load,
                              rig.valve.discharge_coefficient, rig.atmospheric_pressure, oc,
-                             gas.gamma * gas.gas_constant * gas.temperature, gas.gamma,
+                             gas.gamma * gas.gas_constant * gas.temperature, gas.gamma, 0.0, 0.0, 1.0,
                              gain_rate_limit, gain_split)
 
 
 @njit(cache=True)
-def _run(time, x, v, acc, area, ps, pa0, pb0, cylinder, load, cd, p_atm, oc, grt, gamma, rate_limit, split):
+def _run(time, x, v, acc, area, ps, pa0, pb0, cylinder, load, cd, p_atm, oc, grt, gamma, qh, qf, qr, rate_limit, split):
     n = time.size
     pa = np.empty(n)
     pb = np.empty(n)
@@ -284,7 +285,7 @@ def _run(time, x, v, acc, area, ps, pa0, pb0, cylinder, load, cd, p_atm, oc, grt
         p_s = ps[0] if scalar_ps else ps[k]
         pa[k + 1], pb[k + 1] = _force_error_step(pa[k], pb[k], x[k], v[k], acc[k], area[k], p_s,
                                                  time[k + 1] - time[k], cylinder, load, cd, p_atm, oc,
-                                                 grt, gamma, rate_limit, split)
+                                                 grt, gamma, qh, qf, qr, rate_limit, split)
     return pa, pb
 
 
@@ -321,5 +322,73 @@ def force_error_observer_pneumatic(time, position, velocity, acceleration, valve
     gas = rig.gas
     oc = orifice_constants(gas.gas_constant, gas.temperature, gas.gamma)
     return _run(t, x, v, acc, a, ps, pa0, pb0, rig.cylinder, rig.load, rig.valve.discharge_coefficient,
-                rig.atmospheric_pressure, oc, gas.gamma * gas.gas_constant * gas.temperature, gas.gamma,
+                rig.atmospheric_pressure, oc, gas.gamma * gas.gas_constant * gas.temperature, gas.gamma, 0.0, 0.0, 1.0,
                 limit, split)
+
+
+def _gain_options(gain_rate_limit, gain_split) -> tuple[float, float]:
+    limit = float(gain_rate_limit)
+    if not limit > 0.0:
+        raise BadInputError(f"gain_rate_limit must be > 0 1/s, got {gain_rate_limit!r}")
+    if gain_split is None:
+        return limit, -1.0
+    split = float(gain_split)
+    if not 0.0 <= split <= 1.0:
+        raise BadInputError(f"gain_split must be None or in [0, 1], got {gain_split!r}")
+    return limit, split
+
+
+@njit(cache=True)
+def force_error_step_chemofluidic(pa, pb, x, v, accel, area, pr, dt, rig, specific_enthalpy, heat_loss_rate,
+                                  gain_rate_limit=DEFAULT_GAIN_RATE_LIMIT, gain_split=-1.0):
+    """Advance the chemofluidic force-error observer by one sample (see
+    :func:`force_error_observer_chemofluidic`); arguments as
+    :func:`pipeline.observe.energy.energy_step_chemofluidic` plus ``accel`` [m/s^2]."""
+    gas = rig.products.gas
+    oc = orifice_constants(gas.gas_constant, gas.temperature, gas.gamma)
+    return _force_error_step(pa, pb, x, v, accel, area, pr, dt, rig.cylinder, rig.load,
+                             rig.valve.discharge_coefficient, rig.atmospheric_pressure, oc,
+                             (gas.gamma - 1.0) * specific_enthalpy, gas.gamma,
+                             (gas.gamma - 1.0) * heat_loss_rate, rig.atmospheric_pressure, HEAT_LOSS_RAMP,
+                             gain_rate_limit, gain_split)
+
+
+def force_error_observer_chemofluidic(time, position, velocity, acceleration, valve_area, reservoir_pressure,
+                                      rig: ChemofluidicRig, initial_pressure=None,
+                                      gain_rate_limit: float = DEFAULT_GAIN_RATE_LIMIT,
+                                      gain_split: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Estimated chamber pressures (pa_hat, pb_hat) [Pa] of a chemofluidic log: Ch. IV eq. (22) plus
+    the force-error correction of Ch. III eq. (10).
+
+        dPhat_i/dt = [(gamma - 1) (h_p mdot_hat_i - Q) - gamma dV_i/dt Phat_i] / V_i + k_i dF
+
+    The chamber part is exactly the chemofluidic energy observer's
+    (:mod:`pipeline.observe.energy`: product enthalpy h_p and heat loss Q from
+    :func:`~pipeline.observe.energy.chemofluidic_observer_constants`, Q ramped
+    in above atmospheric, valve flow between the measured reservoir pressure
+    and atmosphere at the products' gas properties).  The correction k_i dF,
+    dF = M a + B v + F_c sgn(v) + P_atm A_r - (Phat_a A_a - Phat_b A_b), is the
+    pneumatic one.  Gains: the derivation of eqs. (15) to (18) only involves the
+    -gamma (dV/dt / V) P~ part of the error dynamics, which eq. (22) shares
+    with eq. (2) (the enthalpy and heat terms are flow/forcing terms like the
+    pneumatic mdot), so the same family applies with gamma = rig.products.gas.gamma
+    (an extension; the dissertation uses only the energy observer on the
+    chemofluidic axis).  Arguments as :func:`force_error_observer_pneumatic`
+    with the measured ``reservoir_pressure`` [Pa abs] as the supply.
+    """
+    _inputs.check_rig(rig, ChemofluidicRig, "force_error_observer_chemofluidic")
+    t = _inputs.time_axis(time)
+    n = t.size
+    x = _inputs.channel(position, "position", n)
+    v = _inputs.channel(velocity, "velocity", n)
+    acc = _inputs.channel(acceleration, "acceleration", n)
+    a = _inputs.channel(valve_area, "valve_area", n)
+    pr = _inputs.pressure_channel(reservoir_pressure, "reservoir_pressure", n)
+    pa0, pb0 = _inputs.initial_pressures(initial_pressure, rig.atmospheric_pressure)
+    limit, split = _gain_options(gain_rate_limit, gain_split)
+    h, q = chemofluidic_observer_constants(rig)
+    gas = rig.products.gas
+    oc = orifice_constants(gas.gas_constant, gas.temperature, gas.gamma)
+    return _run(t, x, v, acc, a, pr, pa0, pb0, rig.cylinder, rig.load, rig.valve.discharge_coefficient,
+                rig.atmospheric_pressure, oc, (gas.gamma - 1.0) * h, gas.gamma, (gas.gamma - 1.0) * q,
+                rig.atmospheric_pressure, HEAT_LOSS_RAMP, limit, split)
