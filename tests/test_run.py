@@ -86,8 +86,8 @@ def test_observer_mode_run_audits_against_truth_only(runs):
 def test_chemofluidic_run(runs):
     summary = runs["chemo_sine_1hz_sensors.mcap"][0].summary
     m = summary["metrics"]
-    assert set(m["observers"]) == {"energy", "onboard"}
-    assert set(m["observers_skipped"]) == {"force_error", "ukf"}
+    assert set(m["observers"]) == {"energy", "force_error", "ukf", "onboard"}  # observe: chemofluidic force-error + UKF
+    assert not m["observers_skipped"]
     assert m["observer_inputs"]["sources"]["supply_pressure"] == "pressure_reservoir"
     # the 30 Hz second-order sensor filter delays the measured signal by ~7.5 ms at low frequency:
     # the observer leads it (Ch. IV sec. 6)

@@ -21,11 +21,12 @@ import numpy as np
 from numba import njit
 
 from ..errors import BadInputError, SimulationError
-from ..physics.chamber import chamber_volume_rates, chamber_volumes, pneumatic_pressure_rate
+from ..physics.chamber import chamber_volume_rates, chamber_volumes, energy_pressure_rate, pneumatic_pressure_rate
 from ..physics.load import piston_acceleration, pneumatic_force
 from ..physics.orifice import valve_chamber_mass_flow
-from ..physics.params import PneumaticRig
+from ..physics.params import ChemofluidicRig, PneumaticRig
 from . import _inputs
+from .energy import HEAT_LOSS_RAMP
 
 #: Scaled state = physical / _SCALE (mm, m/s, bar, bar).
 _SCALE = np.array([1e-3, 1.0, 1e5, 1e5])
@@ -129,6 +130,16 @@ def ukf_pneumatic(time, position, valve_area, supply_pressure, rig: PneumaticRig
         y = plant_step(z * _SCALE, area_k, ps_k, dt, cyl, load, consts, nsub)
         return y / _SCALE
 
+    return _filter(fx, t, x_meas, area, ps, v_meas, pa0, pb0, q, position_noise, velocity_noise,
+                   initial_velocity_std, initial_pressure_std, alpha)
+
+
+def _filter(fx, t, x_meas, area, ps, v_meas, pa0, pb0, q, position_noise, velocity_noise,
+            initial_velocity_std, initial_pressure_std, alpha) -> UKFResult:
+    """The filterpy UKF loop shared by the pneumatic and chemofluidic process models."""
+    from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+    n = t.size
     dim_z = 1 if v_meas is None else 2
 
     def hx(z):
@@ -160,3 +171,84 @@ def ukf_pneumatic(time, position, valve_area, supply_pressure, rig: PneumaticRig
     if not np.all(np.isfinite(states)):
         raise SimulationError("UKF produced non-finite estimates")
     return UKFResult(states[:, 2].copy(), states[:, 3].copy(), states)
+
+
+@njit(cache=True)
+def _derivatives_chemofluidic(y, area, pr, cylinder, load, consts):
+    # consts: [Cd, P_atm, R, T, gamma of the products, h_p [J/kg], Q [W]]
+    x, v, pa, pb = y[0], y[1], y[2], y[3]
+    cd, patm, r, t, g, h, q = consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6]
+    va, vb = chamber_volumes(min(max(x, 0.0), cylinder.stroke), cylinder)
+    dva, dvb = chamber_volume_rates(v, cylinder)
+    ma = valve_chamber_mass_flow(area, cd, pa, pr, patm, t, r, g)
+    mb = valve_chamber_mass_flow(-area, cd, pb, pr, patm, t, r, g)
+    qa = q * min(max((pa - patm) / HEAT_LOSS_RAMP, 0.0), 1.0)
+    qb = q * min(max((pb - patm) / HEAT_LOSS_RAMP, 0.0), 1.0)
+    out = np.empty(4)
+    out[0] = v
+    out[1] = piston_acceleration(x, v, pneumatic_force(pa, pb, patm, cylinder), cylinder, load)
+    out[2] = energy_pressure_rate(pa, va, dva, h * max(ma, 0.0), h * max(-ma, 0.0), qa, g)
+    out[3] = energy_pressure_rate(pb, vb, dvb, h * max(mb, 0.0), h * max(-mb, 0.0), qb, g)
+    return out
+
+
+@njit(cache=True)
+def plant_step_chemofluidic(y, area, pr, dt, cylinder, load, consts, substeps):
+    """Nominal chemofluidic plant (Ch. IV eq. 22 chambers, i.e. the energy balance of Ch. II eq. 6
+    with the product enthalpy and heat loss as :mod:`pipeline.observe.energy`; load eq. 1) over
+    ``dt`` by RK4 with the inputs held; end stops inelastic, pressures floored at 1 kPa."""
+    h = dt / substeps
+    y = y.copy()
+    for _ in range(substeps):
+        k1 = _derivatives_chemofluidic(y, area, pr, cylinder, load, consts)
+        k2 = _derivatives_chemofluidic(y + 0.5 * h * k1, area, pr, cylinder, load, consts)
+        k3 = _derivatives_chemofluidic(y + 0.5 * h * k2, area, pr, cylinder, load, consts)
+        k4 = _derivatives_chemofluidic(y + h * k3, area, pr, cylinder, load, consts)
+        y = y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if y[0] < 0.0:
+            y[0] = 0.0
+            y[1] = max(y[1], 0.0)
+        elif y[0] > cylinder.stroke:
+            y[0] = cylinder.stroke
+            y[1] = min(y[1], 0.0)
+        y[2] = max(y[2], 1e3)
+        y[3] = max(y[3], 1e3)
+    return y
+
+
+def ukf_chemofluidic(time, position, valve_area, reservoir_pressure, rig: ChemofluidicRig, initial_pressure=None,
+                     position_noise: float = 2e-5, process_noise=(1e-6, 2e-3, 2e3, 2e3), velocity=None,
+                     velocity_noise: float = 5e-3, initial_velocity_std: float = 0.05,
+                     initial_pressure_std: float = 3e5, substeps: int = 8, alpha: float = 0.5) -> UKFResult:
+    """UKF over (x, v, P_a, P_b) of a chemofluidic axis, as :func:`ukf_pneumatic` with the process
+    model :func:`plant_step_chemofluidic` and the measured ``reservoir_pressure`` [Pa abs] as supply."""
+    from .energy import chemofluidic_observer_constants
+
+    _inputs.check_rig(rig, ChemofluidicRig, "ukf_chemofluidic")
+    t = _inputs.time_axis(time)
+    n = t.size
+    x_meas = _inputs.channel(position, "position", n)
+    area = _inputs.channel(valve_area, "valve_area", n)
+    pr = _inputs.pressure_channel(reservoir_pressure, "reservoir_pressure", n)
+    v_meas = None if velocity is None else _inputs.channel(velocity, "velocity", n)
+    pa0, pb0 = _inputs.initial_pressures(initial_pressure, rig.atmospheric_pressure)
+    q = np.asarray(process_noise, dtype=np.float64)
+    noise = np.array([position_noise, velocity_noise, initial_velocity_std, initial_pressure_std])
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or not np.all(q > 0):
+        raise BadInputError(f"process_noise must be 4 positive standard deviations, got {process_noise!r}")
+    if not np.all(np.isfinite(noise)) or not np.all(noise > 0):
+        raise BadInputError("position_noise, velocity_noise and the initial standard deviations must be > 0")
+    if int(substeps) < 1:
+        raise BadInputError(f"substeps must be >= 1, got {substeps!r}")
+    h, heat = chemofluidic_observer_constants(rig)
+    g = rig.products.gas
+    consts = np.array([rig.valve.discharge_coefficient, rig.atmospheric_pressure, g.gas_constant, g.temperature,
+                       g.gamma, h, heat])
+    nsub = int(substeps)
+    cyl, load = rig.cylinder, rig.load
+
+    def fx(z, dt, area_k, ps_k):
+        return plant_step_chemofluidic(z * _SCALE, area_k, ps_k, dt, cyl, load, consts, nsub) / _SCALE
+
+    return _filter(fx, t, x_meas, area, pr, v_meas, pa0, pb0, q, position_noise, velocity_noise,
+                   initial_velocity_std, initial_pressure_std, alpha)

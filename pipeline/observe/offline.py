@@ -4,16 +4,14 @@
 
 - ``energy``: the energy-based Lyapunov observer, pneumatic (Ch. III eq. 4) or
   chemofluidic (Ch. IV eq. 22) by the rig's kind;
-- ``force_error``: the force-error observer (Ch. III eqs. 10 to 18), pneumatic only;
-- ``ukf``: the filterpy UKF baseline over (x, v, P_a, P_b), pneumatic only,
+- ``force_error``: the force-error observer (Ch. III eqs. 10 to 18), pneumatic, or
+  on chemofluidic logs with the Ch. IV eq. (22) chamber model
+  (:func:`~pipeline.observe.force_error.force_error_observer_chemofluidic`);
+- ``ukf``: the filterpy UKF baseline over (x, v, P_a, P_b), pneumatic or
+  chemofluidic plant (:mod:`pipeline.observe.kalman`),
 
 and returns the estimates on the log's time axis with the reason for each one
-it skipped.  The force-error observer and the UKF are written for the
-pneumatic chamber law (eq. 2 with an air orifice); a chemofluidic version
-would need the energy balance of eq. (6) with the product enthalpy and the
-heat loss inside their models (and, for the force-error observer, the gain
-derivation redone for it), which is not a cheap extension: on chemofluidic
-logs they are skipped with that reason.
+it skipped.
 
 Inputs (all SI):
 
@@ -53,8 +51,8 @@ from numba import njit
 from pipeline.errors import BadInputError
 from pipeline.log import Log
 from pipeline.observe.energy import energy_observer_chemofluidic, energy_observer_pneumatic
-from pipeline.observe.force_error import force_error_observer_pneumatic
-from pipeline.observe.kalman import ukf_pneumatic
+from pipeline.observe.force_error import force_error_observer_chemofluidic, force_error_observer_pneumatic
+from pipeline.observe.kalman import ukf_chemofluidic, ukf_pneumatic
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig
 from pipeline.physics.valve import spool_to_area
 
@@ -247,24 +245,22 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
             fn = energy_observer_pneumatic if pneumatic else energy_observer_chemofluidic
             estimates[name] = fn(t, inputs.position, inputs.velocity, inputs.valve_area, inputs.supply_pressure,
                                  rig, initial_pressure=p0)
-        elif not pneumatic:
-            skipped[name] = (f"{name} observer is written for the pneumatic chamber law (Ch. III eq. 2); "
-                             "not extended to the chemofluidic energy balance (Ch. IV eq. 6)")
-            continue
         elif name == "force_error":
             if inputs.acceleration is None:
                 skipped[name] = "no acceleration channel (logged or estimated)"
                 continue
-            estimates[name] = force_error_observer_pneumatic(t, inputs.position, inputs.velocity,
-                                                             inputs.acceleration, inputs.valve_area,
-                                                             inputs.supply_pressure, rig, initial_pressure=p0)
+            fn = force_error_observer_pneumatic if pneumatic else force_error_observer_chemofluidic
+            estimates[name] = fn(t, inputs.position, inputs.velocity,
+                                 inputs.acceleration, inputs.valve_area, inputs.supply_pressure, rig,
+                                 initial_pressure=p0)
         elif name == "ukf":
             if ukf_max_samples is not None and t.size > ukf_max_samples:
                 skipped[name] = (f"log has {t.size} samples, more than ukf_max_samples = {ukf_max_samples} "
                                  "(the filterpy UKF runs ~5 000 samples/s); pass ukf_max_samples=None to run it")
                 continue
-            result = ukf_pneumatic(t, inputs.position, inputs.valve_area, inputs.supply_pressure, rig,
-                                   initial_pressure=p0, velocity=inputs.velocity)
+            ukf = ukf_pneumatic if pneumatic else ukf_chemofluidic
+            result = ukf(t, inputs.position, inputs.valve_area, inputs.supply_pressure, rig,
+                         initial_pressure=p0, velocity=inputs.velocity)
             estimates[name] = (result.pa_hat, result.pb_hat)
         timings[name] = _time.perf_counter() - start
     for name, (pa, pb) in estimates.items():

@@ -29,3 +29,24 @@ def test_ukf_converges_on_a_short_nominal_run():
     pa_v, pb_v, _ = ukf_pneumatic(t, measured, area, rig.supply_pressure, rig, position_noise=1e-5,
                                   velocity=states[:, 1])
     assert np.abs(pa_v - states[:, 2])[late].max() < 5e3 and np.abs(pb_v - states[:, 3])[late].max() < 5e3
+
+
+def test_ukf_chemofluidic_converges_on_a_short_nominal_run():
+    """1.5 s of the nominal chemofluidic plant (Ch. IV eq. 22 chambers) under PD tracking, position
+    measured with 10 um noise; the filter starts at 101 kPa (truth 600 / 500 kPa)."""
+    from test_force_error_chemofluidic import RESERVOIR, _rig, nominal_chemofluidic_run
+
+    from pipeline.observe.kalman import ukf_chemofluidic
+
+    rig = _rig()
+    stroke = rig.cylinder.stroke
+    t, states, area, _ = nominal_chemofluidic_run(rig, 1.5, 0.25 * stroke, [0.5 * stroke, 0.0, 6e5, 5e5])
+    measured = states[:, 0] + np.random.default_rng(0).normal(0.0, 1e-5, t.size)
+    pa, pb, history = ukf_chemofluidic(t, measured, area, RESERVOIR, rig, position_noise=1e-5,
+                                       velocity=states[:, 1])
+    assert pa[0] == P_ATM and abs(pa[0] - states[0, 2]) > 4e5
+    late = t >= 0.5
+    for est, true in ((pa, states[:, 2]), (pb, states[:, 3])):
+        err = (est - true)[late]
+        print("ukf chemo late max", np.abs(err).max(), "rms", np.sqrt(np.mean(err ** 2)))
+        assert np.abs(err).max() < 10e3  # the pneumatic test's bound; 0.6 atm is the dissertation's

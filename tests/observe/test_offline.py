@@ -109,12 +109,16 @@ def test_nan_samples_are_held(pneumatic_log):
     assert any("3 missing samples of position" in w for w in run.warnings)
 
 
-def test_chemofluidic_runs_energy_only(chemo_log):
+def test_chemofluidic_runs_energy_and_force_error(chemo_log):
     rig = load_rig("ch4_centralized")
     run = run_observers(chemo_log, rig)
-    assert set(run.estimates) == {"energy"}
-    assert set(run.skipped) == {"force_error", "ukf"}
-    assert all("pneumatic" in why for why in run.skipped.values())
+    assert {"energy", "force_error"} <= set(run.estimates)
+    assert set(run.estimates) | set(run.skipped) == set(OBSERVERS)
+    # The force-error correction only adds a term to the energy observer's chamber model: both
+    # estimate the same pressures (within the dissertation's 0.6 atm once past the first second).
+    late = chemo_log.time >= chemo_log.time[0] + 1.0
+    for i in (0, 1):
+        assert np.abs(run.estimates["force_error"][i] - run.estimates["energy"][i])[late].max() < 0.6 * 101325.0
     assert run.inputs["sources"]["supply_pressure"] == "pressure_reservoir"
     # the offline observer with the logged inputs is the on-board one (both from atmospheric);
     # the shipped file stores inputs and estimates to 0.1 Pa / 1 nm / 1e-12 m^2, hence 1 Pa
@@ -139,3 +143,31 @@ def test_bad_options(pneumatic_log):
         run_observers(pneumatic_log, rig, observers=("kalman",))
     with pytest.raises(BadInputError):
         run_observers(pneumatic_log, rig, valve_source="spool")
+
+
+def test_every_observer_runs_on_a_shipped_chemofluidic_dataset():
+    """datasets/chemo_sine_1hz_sensors.mcap through ingest + condition: energy, force-error and UKF
+    estimates, finite, whose RMS error against the measured pressures after 2 s is well below their
+    error at the start (they start at 400 kPa, the log at atmospheric)."""
+    from pipeline.condition import condition
+    from pipeline.ingest import read_log
+
+    log = condition(read_log(DATASETS / "chemo_sine_1hz_sensors.mcap"))
+    rig = load_rig("ch4_centralized")
+    assert log.time.size <= 20_000
+    run = run_observers(log, rig, initial_pressure=4e5)  # the log starts at atmospheric: start off
+    assert set(run.estimates) == set(OBSERVERS) and not run.skipped
+    channels = run.channels()
+    for name in OBSERVERS:
+        assert f"observer/{name}/pressure_a" in channels and f"observer/{name}/pressure_b" in channels
+    late = log.time >= log.time[0] + 2.0
+    for name, (pa, pb) in run.estimates.items():
+        for est, measured in ((pa, log.channel("pressure_a")), (pb, log.channel("pressure_b"))):
+            ok = late & np.isfinite(measured)
+            assert np.all(np.isfinite(est))
+            rms = np.sqrt(np.mean((est - measured)[ok] ** 2))
+            print(name, "late rms", rms, "max", np.abs(est - measured)[ok].max(), "start", abs(est[0] - measured[0]))
+            assert rms < 0.5 * abs(est[0] - measured[0]), name
+    # ukf_max_samples still applies on chemofluidic logs
+    short = run_observers(log, rig, observers=("ukf",), ukf_max_samples=100)
+    assert "ukf_max_samples" in short.skipped["ukf"]
