@@ -661,63 +661,82 @@ def _times_ns(values: np.ndarray, valid: np.ndarray, counts: np.ndarray, msg_of_
 
 
 def _choose_time_base(values, valid, counts, msg_of_sample, stamps, units, bases):
-    """(unit, base) of a time field, judged against log_time on up to 512 messages.
+    """(unit, base) of a time field, judged against log_time.
 
-    Score of a reading: the median distance of each message's log_time from
-    the span [first, last] of its sample times.  Rules, in order:
+    Two scores per reading (unit x base):
 
-    1. ``absolute`` in the first unit that scores within 1 s: a payload clock
-       that agrees with log_time to a second is the same clock (a constant
-       publish delay is a real latency, not an offset to remove);
-    2. ``message`` (offsets from log_time) within 1 s, if the offsets do not
-       drift from message to message (the first sample's offset varies by
-       less than two batch spans): times counted from the start of the
-       recording, or read in the wrong unit, would otherwise pass for offsets;
-    3. otherwise the best score of all readings (``start`` aligns the first
-       sample with the first log_time: one fitted constant).
+    - bracket: median distance of each message's log_time from the span
+      [first, last] of its sample times (on up to 512 messages spread over
+      the file); a reading within 1 s is on the log_time clock;
+    - continuity (batches only): median |gap between consecutive batches -
+      sample period inside a batch| / sample period over the first 256
+      messages: batches of a continuous recording follow each other without
+      holes or overlaps.
+
+    Rules: among the readings within 1 s, batches take the best continuity
+    (offsets from log_time and seconds-since-start differ exactly there, and
+    a wrong unit collapses or stretches the period), then an ``absolute``
+    reading, then the tightest bracket (a lost batch makes every reading's
+    continuity equally bad: the bracket then tells); one-time-per-message
+    fields take ``absolute`` first (a constant publish delay is a real
+    latency, not an offset to fit away), else ``start``.  Ties go to the
+    earlier reading (``absolute``, ``message``, ``start``; ``s``, ``ms``,
+    ``us``, ``ns`` or the unit the name gives).  If no reading is within 1 s,
+    the best bracket score wins (and the caller warns).
     """
     m = stamps.size
     if m == 0 or not valid.any():
         return (units[0], bases[0]), None
-    pick = np.unique(np.linspace(0, m - 1, min(m, 512)).astype(np.int64))
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    scores: dict[tuple[str, str], tuple[float, bool]] = {}
+    spread = np.unique(np.linspace(0, m - 1, min(m, 512)).astype(np.int64))
+    first = np.arange(min(m, 256))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    batched = bool(np.median(counts) > 1)
+
+    def span(ns, j):
+        seg = ns[starts[j] : starts[j] + counts[j]]
+        seg = seg[seg != _NS_MIN]
+        return (int(seg.min()), int(seg.max()), seg.size) if seg.size else None
+
+    readings: dict[tuple[str, str], tuple[float, float]] = {}
     for unit in units:
         for base in bases:
             ns = _times_ns(values, valid, counts, msg_of_sample, stamps, unit, base)
-            d, first_offsets, spans = [], [], []
-            for j in pick:
-                seg = ns[starts[j] : starts[j] + counts[j]]
-                seg = seg[seg != _NS_MIN]
-                if seg.size == 0 or stamps[j] < 0:
-                    continue
-                lo, hi = int(seg.min()), int(seg.max())
-                d.append(max(0, lo - int(stamps[j]), int(stamps[j]) - hi))
-                first_offsets.append(int(seg[0]) - int(stamps[j]))
-                spans.append(hi - lo)
+            d = []
+            for j in spread:
+                sp = span(ns, j)
+                if sp is not None and stamps[j] >= 0:
+                    d.append(max(0, sp[0] - int(stamps[j]), int(stamps[j]) - sp[1]))
             if not d:
                 continue
-            # offsets from log_time vary within a batch span (a constant latency is fine; 1 us for
-            # rounding), and a batch spans about the spacing of the batches (else the unit is wrong)
-            steady = max(first_offsets) - min(first_offsets) <= 2 * max(spans) + 1_000
-            good_stamps = stamps[pick][stamps[pick] >= 0]
-            if steady and good_stamps.size >= 2:
-                spacing = float(np.median(np.diff(good_stamps))) / max(1.0, float(np.median(np.diff(pick))))
-                span = float(np.median(spans))
-                steady = spacing > 0 and 0.3 <= span / spacing * (np.median(counts) / max(np.median(counts) - 1, 1)) <= 3.0
-            scores[(unit, base)] = (float(np.median(d)), steady)
-    if not scores:
+            continuity = 0.0
+            if batched:
+                errors = []
+                previous = None
+                for j in first:
+                    sp = span(ns, j)
+                    if sp is None or sp[2] < 2:
+                        previous = None
+                        continue
+                    period = (sp[1] - sp[0]) / (sp[2] - 1)
+                    if period <= 0:  # samples collapse: the unit is too coarse
+                        errors.append(float("inf"))
+                    elif previous is not None:
+                        errors.append(abs((sp[0] - previous) - period) / period)  # in sample periods
+                    previous = sp[1]
+                continuity = float(np.median(errors)) if errors else 0.0
+            readings[(unit, base)] = (float(np.median(d)), continuity)
+    if not readings:
         return (units[0], bases[0]), None
-    for unit in units:
-        score = scores.get((unit, "absolute"))
-        if score is not None and score[0] <= TIME_MISMATCH_WARN_NS:
-            return (unit, "absolute"), score[0]
-    for unit in units:
-        score = scores.get((unit, "message"))
-        if score is not None and score[0] <= TIME_MISMATCH_WARN_NS and score[1]:
-            return (unit, "message"), score[0]
-    best = min(scores, key=lambda key: scores[key][0])  # dicts keep order: earlier readings win ties
-    return best, scores[best][0]
+    close = [key for key, (bracket, _) in readings.items() if bracket <= TIME_MISMATCH_WARN_NS]
+    if close:
+        if batched:  # continuity first; then an absolute reading, else the tightest bracket
+            best = min(close, key=lambda key: (round(readings[key][1], 3),
+                                               0.0 if key[1] == "absolute" else readings[key][0]))
+        else:
+            best = next((key for key in close if key[1] == "absolute"), close[0])
+    else:
+        best = min(readings, key=lambda key: readings[key][0])
+    return best, readings[best][0]
 
 
 # ------------------------------------------------------------------ JSON

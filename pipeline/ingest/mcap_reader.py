@@ -110,7 +110,17 @@ def read_mcap(path: str | os.PathLike[str], mapping: McapMapping | Mapping[str, 
     """
     if protobuf_decoder not in ("auto", "library"):
         raise ValueError("protobuf_decoder must be 'auto' or 'library'")
-    return _McapFile(Path(path), as_mapping(mapping), protobuf_decoder == "library").read()
+    spec = as_mapping(mapping)
+    reader = _McapFile(Path(path), spec, protobuf_decoder == "library")
+    try:
+        return reader.read()
+    except _UnverifiableRuns as exc:
+        # top-level messages in a chunked file that the damaged data-section CRC cannot vouch for
+        again = _McapFile(Path(path), spec, protobuf_decoder == "library", skip_top_level_messages=True)
+        raw = again.read()
+        raw.warnings.append(f"{exc.count} message records outside chunks skipped: the file has chunks and its "
+                            "data-section CRC does not vouch for them (damage)")
+        return raw
 
 
 # ---------------------------------------------------------------- records
@@ -118,6 +128,14 @@ def read_mcap(path: str | os.PathLike[str], mapping: McapMapping | Mapping[str, 
 
 class _Malformed(Exception):
     """A record body does not parse (damage)."""
+
+
+class _UnverifiableRuns(Exception):
+    """Top-level messages were decoded in a chunked file whose data-section CRC then failed."""
+
+    def __init__(self, count: int) -> None:
+        super().__init__(count)
+        self.count = count
 
 
 class _Body:
@@ -252,7 +270,10 @@ class _Segment:
 
 
 class _McapFile:
-    def __init__(self, path: Path, mapping: McapMapping, protobuf_library_only: bool) -> None:
+    def __init__(self, path: Path, mapping: McapMapping, protobuf_library_only: bool,
+                 skip_top_level_messages: bool = False) -> None:
+        self.skip_top_level_messages = skip_top_level_messages
+        self.top_level_count = 0
         self.path = path
         self.mapping = mapping
         self.pb_library = protobuf_library_only
@@ -277,6 +298,7 @@ class _McapFile:
         self.crc_chain = True  # the running CRC covers every byte so far
         self.chain_resynced = False  # resynchronised on plain records (no chunk followed)
         self.seen_chunk = False
+        self.summary_ok = True  # no summary CRC mismatch seen
         self.data_end = False
 
     # -- io
@@ -309,10 +331,14 @@ class _McapFile:
                                       "inside the start magic")
             raise MagicError(self.path, f"not an MCAP file: start magic is invalid (first bytes {head[:8]!r})")
         self._walk()
+        damaged = bool(self.corrupt) or (self.truncated is not None and not self.data_end)
+        if self.top_level_count and self.seen_chunk and damaged and not self.skip_top_level_messages:
+            raise _UnverifiableRuns(self.top_level_count)
         if self.pending:
             self._resolve_pending()
-        for cid, ch in self.summary_channels.items():  # topics registered without messages
-            self.channels.setdefault(cid, ch)
+        if self.summary_ok:  # topics registered without messages may be listed only there
+            for cid, ch in self.summary_channels.items():
+                self.channels.setdefault(cid, ch)
         return self._result()
 
     def _walk(self) -> None:
@@ -386,7 +412,9 @@ class _McapFile:
                 if stop == 0:  # cannot happen (the first record fits), but never loop forever
                     stop = 9 + length
                 crc = zlib.crc32(memoryview(block)[:stop], crc)
-                if self.chain_resynced and self.seen_chunk:
+                if self.skip_top_level_messages:
+                    pass
+                elif self.chain_resynced and self.seen_chunk:
                     n_msg = int(np.count_nonzero(ops == K.OP_MESSAGE))
                     if n_msg or np.any((ops == K.OP_SCHEMA) | (ops == K.OP_CHANNEL)):
                         self.warnings.append(f"{n_msg} message records at byte {pos} after a resynchronisation "
@@ -470,8 +498,9 @@ class _McapFile:
         if stored != 0 and summary_start is not None and start == summary_start:
             crc = zlib.crc32(struct.pack("<BQQQ", K.OP_FOOTER, len(body), start, _offsets), summary_crc)
             if crc != stored:
-                self.warnings.append("summary-section CRC mismatch (the summary is only used to recover lost "
-                                     "channel definitions)")
+                self.summary_ok = False
+                self.warnings.append("summary-section CRC mismatch: the summary is ignored (it would only "
+                                     "list topics without messages)")
         end = pos + 9 + len(body)
         tail = self._read(end, 8)
         if tail != MAGIC:
@@ -645,8 +674,9 @@ class _McapFile:
             self.malformed_messages += int(malformed)
         if chan.size == 0:
             return None
-        if origin[0] == "run":
+        if origin[0] == "run" and only_ids is None:
             self.top_level_messages = True
+            self.top_level_count += int(chan.size)
         single = chan.size == 1 or not np.any(chan[1:] != chan[:-1])
         if single:
             ids, bounds, order = np.array([chan[0]]), np.array([0, chan.size]), None
@@ -729,6 +759,8 @@ class _McapFile:
 
     def _resolve_pending(self) -> None:
         """Messages whose channel record was lost: use the summary's definitions and decode them now."""
+        if not self.summary_ok:
+            self.summary_channels, self.summary_schemas = {}, {}
         for cid, ch in self.summary_channels.items():
             self.channels.setdefault(cid, ch)
         for sid, schema in self.summary_schemas.items():
@@ -812,10 +844,11 @@ class _McapFile:
             del out
         del keep_alive, seconds
         # registered topics without any message (native files keep them)
+        decoded_topics = {dec.topic for dec in self.decoders.values() if dec is not _SKIP}
         for cid, ch in self.channels.items():
             if cid in self.decoders or (self.mapping.only_listed and self.mapping.spec(ch.topic) is None):
                 continue
-            if ch.topic not in channels:
+            if ch.topic not in channels and ch.topic not in decoded_topics:
                 channels[ch.topic] = RawChannel(np.empty(0), np.empty(0), ch.metadata.get("unit"))
                 sources[ch.topic] = SourceInfo(ch.topic, None, ch.message_encoding, "scalar")
         if self.malformed_messages:

@@ -150,6 +150,9 @@ def mutations(draw, fx: Fixture) -> tuple[str, bytes]:
 
 def check(fx: Fixture, kind: str, data: bytes) -> None:
     fx.mutant.write_bytes(data)
+    if os.environ.get("MCAP_FUZZ_KEEP"):  # keep the last input of each fixture for a post-mortem
+        Path(os.environ["MCAP_FUZZ_KEEP"]).joinpath(fx.name + ".mcap").write_bytes(data)
+        Path(os.environ["MCAP_FUZZ_KEEP"]).joinpath(fx.name + ".orig.mcap").write_bytes(fx.data)
     try:
         raw = read_mcap(fx.mutant)
     except IngestError as exc:
