@@ -10,10 +10,11 @@ Files (generated in ``workdir``, kept; ``scale`` shrinks the duration):
 
 Figures (each beside its baseline, measured in this run, best of ``repeats``):
 
-- ``read_mcap`` on the JSON file vs the **bare record walk**: the mcap
-  library's ``StreamReader(validate_crcs=True)`` yielding every record
-  (chunks decompressed and split into Message records, payloads not decoded).
-  Criterion of the issue: under 2x.  For scale, also the chunk-level walk
+- ``read_mcap`` (and the whole ``read_log``: SHA-256, SI conversion,
+  checks, the canonical DataFrame) on the JSON file vs the **bare record
+  walk**: the mcap library's ``StreamReader(validate_crcs=True)`` yielding
+  every record (chunks decompressed and split into Message records, payloads
+  not decoded).  Criterion of the issue: under 2x.  For scale, also the chunk-level walk
   (``emit_chunks=True`` + zstd + CRC only: the I/O and decompression floor)
   and the library's ``iter_messages`` + ``json.loads`` extrapolated from the
   first 2 % of the messages;
@@ -293,6 +294,7 @@ def run_ingest_mcap_benchmark(workdir: str | os.PathLike[str], scale: float = 1.
         ``{"figures": [...], ...}``: each figure with its value, baseline,
         ratio, limit and verdict.
     """
+    from pipeline.ingest import read_log
     from pipeline.ingest.mcap_reader import read_mcap
     from pipeline.ingest.mcap_samples import write_sample_mcap
 
@@ -325,6 +327,7 @@ def run_ingest_mcap_benchmark(workdir: str | os.PathLike[str], scale: float = 1.
         "json_record_walk": (lambda: record_walk(json_path), slow_repeats),
         "json_chunk_walk": (lambda: chunk_walk(json_path), repeats),
         "json_read_mcap": (lambda: read_mcap(json_path), repeats),
+        "json_read_log": (lambda: read_log(json_path), repeats),
         "pb_record_walk": (lambda: record_walk(pb_path), slow_repeats),
         "pb_library_decode": (lambda: library_protobuf_decode(pb_path), slow_repeats),
         "pb_read_mcap": (lambda: read_mcap(pb_path), repeats),
@@ -350,6 +353,8 @@ def run_ingest_mcap_benchmark(workdir: str | os.PathLike[str], scale: float = 1.
                 "mcap StreamReader record walk (validate_crcs)", 2.0),
         _figure("read_mcap, JSON (reference: chunk floor)", best["json_read_mcap"], "s", best["json_chunk_walk"],
                 "chunk walk + zstd + CRC only", None),
+        _figure("read_log (whole ingest), JSON", best["json_read_log"], "s", best["json_record_walk"],
+                "mcap StreamReader record walk (validate_crcs)", 2.0),
         _figure("read_mcap, protobuf 1 msg/sample", best["pb_read_mcap"], "s", best["pb_record_walk"],
                 "mcap StreamReader record walk (validate_crcs)", None,
                 absolute_limit=1.0 * scale),  # 1 s for 600 k messages

@@ -20,35 +20,50 @@ channel metadata, ``Log.metadata`` from the ``rig`` record.
 
 **Integrity**: chunk CRCs (of the decompressed records) and the data-section
 CRC (of every byte before the DataEnd record) are always checked when the
-writer stored them (0 = not stored: warned).  The summary CRC is checked and
-the summary is used only to recover channel/schema definitions lost with a
-damaged chunk.
+writer stored them (0 = not stored: warned, contents unverified).  The
+summary section is CRC-checked, cross-checked against the data-section
+copies of the schema/channel records, and used only to list topics without
+messages and to recover channel/schema definitions lost with a damaged chunk
+(ignored when its CRC fails).
 
 **Salvage** (never raises on a damaged file if anything is recoverable):
 
 - cut at any byte -> every complete chunk, plus the decodable prefix of the
-  cut chunk (streaming zstd / lz4 decompression, whole records only);
-  ``completeness = "truncated"``, ``kept`` = the time range read.  A cut in the
-  summary section (after DataEnd) or a bad end magic is also ``truncated``,
-  with a warning that says the data section itself was complete;
+  cut chunk (streaming zstd / lz4 decompression: whole compression blocks,
+  whole records); ``completeness = "truncated"``, ``kept`` = the time range
+  read.  A cut in the summary section or a bad end magic is also
+  ``truncated``, with a warning that the data section itself was complete;
 - a chunk whose CRC fails (or that does not decompress) -> only that chunk is
   skipped; ``completeness = "corrupt"`` and a :class:`~pipeline.ingest.raw.Gap`
   with the chunk's message time range (its header times when they fit
   between the neighbours, else the neighbours' times);
-- a damaged record header (bad opcode, impossible length) -> resynchronise at
-  the next self-consistent Chunk record (or chain of records in an unchunked
-  file); the bytes between are a gap, ``corrupt``;
-- data-section CRC mismatch with no bad chunk found (damage outside chunk
-  contents: metadata, channel records, chunk headers, unchunked messages)
-  -> ``corrupt`` with a warning (no gap can be located).
+- a damaged record header (bad opcode, impossible length, malformed body)
+  -> resynchronise at the next self-consistent Chunk record; only where no
+  chunk follows, at a chain of 8 plain records (unchunked files, the DataEnd
+  and summary after the last chunk), and then, in a file that has chunks,
+  Message/Schema/Channel records found that way are skipped (they may be
+  the inside of the damaged chunk); the bytes between are a gap, ``corrupt``;
+- data-section CRC mismatch -> ``corrupt`` with a warning: the damage is
+  outside the chunk contents (metadata, channel records, chunk headers,
+  unchunked messages) and cannot be located.  Message records outside
+  chunks in a damaged file that has chunks (a normal writer never puts them
+  there) are then dropped: the file is read again without them;
+- messages that do not decode are skipped and counted (``corrupt``: samples
+  are missing inside the kept range); a topic none of whose messages decodes
+  is a :class:`~pipeline.ingest.errors.DecodeError` (documented choice).
 
 **Errors** (all :class:`~pipeline.ingest.errors.IngestError`, message names
 the file): empty file -> ``FileEmptyError`` ("file seems to be empty");
 bad start magic -> ``MagicError`` ("not an MCAP file: start magic is
 invalid"); no message records (or none recoverable) -> ``NoMessagesError``;
 a topic whose payloads are all undecodable -> ``DecodeError`` (topic and
-time); unreadable path -> ``IngestError``.  A few undecodable messages are
-skipped and counted in the warnings (documented choice).
+time); unreadable path -> ``IngestError``.
+
+**Time**: ``RawLog.time_origin_ns`` is ``start_time_ns`` of the metadata when
+given (native files: 0 when absent, so ``t = log_time / 1e9`` as
+``read_mcap_native`` reads it), else the earliest sample.  Messages are put in
+log_time order per topic (MCAP's order); samples inside a message keep their
+order, so decreasing payload times reach validation.
 """
 
 from __future__ import annotations
