@@ -38,16 +38,17 @@ def main(argv: list[str] | None = None) -> int:
                                str(ROOT / "tests" / "ingest" / "test_fuzz_mcap.py")], env=env, cwd=ROOT)
         elapsed = time.perf_counter() - started
         outcomes = json.loads(report.read_text()) if report.exists() else {}
-    total = 0
+    total = reads = 0
     for name, counts in sorted(outcomes.items()):
         n = sum(counts.values())
-        total += n
+        reads += n
+        total += 0 if "same inputs" in name else n
         by_result: dict[str, int] = {}
         for key, value in counts.items():
             result = key.split(":", 1)[1]
             by_result[result] = by_result.get(result, 0) + value
-        print(f"{name:32s} {n:6d} inputs: " + ", ".join(f"{k} {v}" for k, v in sorted(by_result.items())))
-    print(f"total {total} mutated inputs in {elapsed:.0f} s; pytest exit status {done.returncode}"
+        print(f"{name:58s} {n:6d}: " + ", ".join(f"{k} {v}" for k, v in sorted(by_result.items())))
+    print(f"total {total} mutated inputs ({reads} reads) in {elapsed:.0f} s; pytest exit status {done.returncode}"
           + (" (all properties held)" if done.returncode == 0 else " (FAILED: see the hypothesis report above)"))
     return done.returncode
 

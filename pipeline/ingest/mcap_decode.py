@@ -892,7 +892,7 @@ class JsonDecoder(TopicDecoder):
                 read_options=pj.ReadOptions(use_threads=True, block_size=block),
                 parse_options=pj.ParseOptions(explicit_schema=self._arrow_schema, unexpected_field_behavior="ignore"),
             )
-        except (pa.ArrowInvalid, pa.ArrowNotImplementedError, pa.ArrowTypeError, OverflowError):
+        except (pa.ArrowException, OverflowError, ValueError):  # the per-message path finds the bad ones
             return None
         if table.num_rows != rows.size:
             return None

@@ -14,8 +14,9 @@ duplicating / dropping whole chunk records, and reads it.  Properties:
    (chunk contents are CRC-checked; only a damaged channel record outside a
    chunk can rename a source, and that is flagged ``corrupt``).
 
-The suite runs ``MCAP_FUZZ_EXAMPLES`` examples per test (default 400, 1,600
-in all); ``scripts/fuzz_readers.py`` runs the same tests with 10,000+.
+The protobuf file is read twice per input, with the numba kernel and with
+the protobuf library (``protobuf_decoder="library"``).  The suite runs
+``MCAP_FUZZ_EXAMPLES`` examples per test (default 400, 1,600 in all); ``scripts/fuzz_readers.py`` runs the same tests with 10,000+.
 With ``MCAP_FUZZ_REPORT=<file>`` the outcome counts are written there.
 """
 
@@ -153,12 +154,19 @@ def check(fx: Fixture, kind: str, data: bytes) -> None:
     if os.environ.get("MCAP_FUZZ_KEEP"):  # keep the last input of each fixture for a post-mortem
         Path(os.environ["MCAP_FUZZ_KEEP"]).joinpath(fx.name + ".mcap").write_bytes(data)
         Path(os.environ["MCAP_FUZZ_KEEP"]).joinpath(fx.name + ".orig.mcap").write_bytes(fx.data)
+    check_read(fx, kind, data, {})
+    if "protobuf" in fx.name:  # the library decoder path too
+        check_read(fx, kind, data, {"protobuf_decoder": "library"})
+
+
+def check_read(fx: Fixture, kind: str, data: bytes, options: dict) -> None:
+    label = " (library decoder, same inputs)" if options else ""
     try:
-        raw = read_mcap(fx.mutant)
+        raw = read_mcap(fx.mutant, **options)
     except IngestError as exc:
-        OUTCOMES[fx.name][f"{kind}:{type(exc).__name__}"] += 1
+        OUTCOMES[fx.name + label][f"{kind}:{type(exc).__name__}"] += 1
         return
-    OUTCOMES[fx.name][f"{kind}:{raw.completeness}"] += 1
+    OUTCOMES[fx.name + label][f"{kind}:{raw.completeness}"] += 1
     assert raw.completeness in ("complete", "truncated", "corrupt")
     got = samples(raw)
     if raw.completeness == "complete":
