@@ -16,7 +16,7 @@ import pytest
 
 from pipeline.ingest.errors import FileEmptyError, IngestError, NoMessagesError
 from pipeline.ingest.mcap_reader import read_mcap
-from pipeline.ingest.mcap_samples import START_NS, write_sample_mcap
+from pipeline.ingest.mcap_samples import SAMPLE_CHANNELS, START_NS, write_sample_mcap
 
 CHUNK, DATA_END, FOOTER, METADATA = 0x06, 0x0F, 0x02, 0x0C
 
@@ -57,9 +57,11 @@ def truth_set(truth) -> dict[str, set[tuple[int, float]]]:
 
 @pytest.fixture
 def small(tmp_path):
-    def make(compression="zstd", chunked=True, n=24, layout="per_channel", encoding="json", chunk_size=600):
+    def make(compression="zstd", chunked=True, n=24, layout="per_channel", encoding="json", chunk_size=600,
+             channels=SAMPLE_CHANNELS):
         path = tmp_path / f"src_{compression}_{chunked}.mcap"
-        truth = write_sample_mcap(path, layout, encoding, compression, n=n, chunk_size=chunk_size, chunked=chunked)
+        truth = write_sample_mcap(path, layout, encoding, compression, n=n, chunk_size=chunk_size, chunked=chunked,
+                                  channels=channels)
         return path, truth
     return make
 
@@ -68,7 +70,7 @@ def small(tmp_path):
                                                         ("none", False, 4)])
 def test_truncated_at_every_byte(tmp_path, small, compression, chunked, stride):
     """Every cut position (every 4th for the other compressions: the same code paths)."""
-    path, truth = small(compression, chunked, n=12, chunk_size=400)
+    path, truth = small(compression, chunked, n=16, chunk_size=300, channels=SAMPLE_CHANNELS[:2])
     data = path.read_bytes()
     full = truth_set(truth)
     records = top_records(data)
