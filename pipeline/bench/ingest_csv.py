@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -31,6 +30,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from pipeline.bench.memory import peak_growth_bytes, probe_in_child, reset_peak_rss, status_kib
 
 __all__ = ["format_benchmark", "run_ingest_csv_benchmark", "write_benchmark_csv"]
 
@@ -79,17 +80,6 @@ def _pyarrow_baseline(path: Path, skip: int) -> Any:
     return pacsv.read_csv(path, read_options=pacsv.ReadOptions(skip_rows=skip))
 
 
-def _status_kib(field: str) -> int | None:
-    try:
-        with open("/proc/self/status") as stream:
-            for line in stream:
-                if line.startswith(field + ":"):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None
-
-
 def _memory_probe(path: str, which: str) -> dict[str, Any]:
     """Run in a child process: peak RSS growth of one reader call [bytes]."""
     import pyarrow.csv  # noqa: F401  (libraries loaded before the baseline RSS)
@@ -99,12 +89,8 @@ def _memory_probe(path: str, which: str) -> dict[str, Any]:
 
     to_si(1.0, "psi")  # pint registry built before the baseline
     skip = _comment_lines(Path(path))
-    try:
-        with open("/proc/self/clear_refs", "w") as stream:
-            stream.write("5")  # reset the peak-RSS counter (Linux >= 4.0)
-    except OSError:
-        pass
-    before = _status_kib("VmRSS")
+    reset_peak_rss()
+    before = status_kib("VmRSS")
     result: dict[str, Any] = {}
     if which == "pyarrow":
         table = _pyarrow_baseline(Path(path), skip)
@@ -112,26 +98,12 @@ def _memory_probe(path: str, which: str) -> dict[str, Any]:
     else:
         log = read_log(path)
         result["decoded_bytes"] = int(log.data.memory_usage(index=True, deep=True).sum())
-    peak = _status_kib("VmHWM")
-    if before is None or peak is None:
-        result["peak_bytes"] = None
-    else:
-        result["peak_bytes"] = (peak - before) * 1024
+    result["peak_bytes"] = peak_growth_bytes(before)
     return result
 
 
 def _probe_in_child(path: Path, which: str) -> dict[str, Any]:
-    root = Path(__file__).resolve().parents[2]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(root) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    code = (
-        "import json, sys; from pipeline.bench.ingest_csv import _memory_probe; "
-        f"print(json.dumps(_memory_probe({str(path)!r}, {which!r})))"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
-    if done.returncode != 0:
-        return {"peak_bytes": None, "decoded_bytes": None, "error": done.stderr.strip().splitlines()[-1:]}
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return probe_in_child("pipeline.bench.ingest_csv", path, which, timeout=600)
 
 
 def run_ingest_csv_benchmark(workdir: str | os.PathLike[str], scale: float = 1.0, repeats: int = 5) -> dict[str, Any]:

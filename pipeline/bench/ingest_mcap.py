@@ -32,7 +32,6 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -40,6 +39,8 @@ from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
+
+from pipeline.bench.memory import peak_growth_bytes, probe_in_child, reset_peak_rss, status_kib
 
 __all__ = ["format_benchmark", "run_ingest_mcap_benchmark", "write_json_benchmark_mcap",
            "write_protobuf_benchmark_mcap"]
@@ -206,17 +207,6 @@ def _best(call: Callable[[], Any], repeats: int) -> tuple[float, list[float]]:
 # ----------------------------------------------------------------- memory
 
 
-def _status_kib(field: str) -> int | None:
-    try:
-        with open("/proc/self/status") as stream:
-            for line in stream:
-                if line.startswith(field + ":"):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None
-
-
 def _memory_probe(path: str, which: str) -> dict[str, Any]:
     """Run in a child process: peak RSS growth of one call [bytes] and the decoded frame size."""
     from pipeline.ingest import read_log
@@ -228,16 +218,12 @@ def _memory_probe(path: str, which: str) -> dict[str, Any]:
     warm = Path(path).with_name("warmup.mcap")
     write_sample_mcap(warm, n=20)
     read_mcap(warm)  # numba kernels and pyarrow loaded before the baseline
-    try:
-        with open("/proc/self/clear_refs", "w") as stream:
-            stream.write("5")  # reset the peak-RSS counter (Linux >= 4.0)
-    except OSError:
-        pass
-    before = _status_kib("VmRSS")
+    reset_peak_rss()
+    before = status_kib("VmRSS")
     out: dict[str, Any] = {}
     if which == "read_mcap":
         raw = read_mcap(path)
-        peak = _status_kib("VmHWM")
+        peak = peak_growth_bytes(before)
         times = [ch.time for ch in raw.channels.values()]
         rows = np.unique(np.concatenate(times)).size if times else 0
         out["decoded_bytes"] = int(rows * (len(raw.channels) + 1) * 8)
@@ -245,22 +231,14 @@ def _memory_probe(path: str, which: str) -> dict[str, Any]:
         out["rawlog_bytes"] = int(sum(unique.values()) + sum(ch.values.nbytes for ch in raw.channels.values()))
     else:
         log = read_log(path)
-        peak = _status_kib("VmHWM")
+        peak = peak_growth_bytes(before)
         out["decoded_bytes"] = int(log.data.memory_usage(index=True, deep=True).sum())
-    out["peak_bytes"] = None if before is None or peak is None else (peak - before) * 1024
+    out["peak_bytes"] = peak
     return out
 
 
 def _probe_in_child(path: Path, which: str) -> dict[str, Any]:
-    root = Path(__file__).resolve().parents[2]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(root) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    code = ("import json; from pipeline.bench.ingest_mcap import _memory_probe; "
-            f"print(json.dumps(_memory_probe({str(path)!r}, {which!r})))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=1200)
-    if done.returncode != 0:
-        return {"peak_bytes": None, "decoded_bytes": None, "error": done.stderr.strip().splitlines()[-1:]}
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return probe_in_child("pipeline.bench.ingest_mcap", path, which, timeout=1200)
 
 
 # ----------------------------------------------------------------- the run
