@@ -58,6 +58,20 @@ def _derivatives(y, area, ps, cylinder, load, consts):
 
 
 @njit(cache=True)
+def _clamp_state(y, stroke):
+    """Inelastic end stops and the 1 kPa pressure floor on a state (x, v, Pa, Pb), in place."""
+    if y[0] < 0.0:
+        y[0] = 0.0
+        y[1] = max(y[1], 0.0)
+    elif y[0] > stroke:
+        y[0] = stroke
+        y[1] = min(y[1], 0.0)
+    y[2] = max(y[2], 1e3)
+    y[3] = max(y[3], 1e3)
+    return y
+
+
+@njit(cache=True)
 def plant_step(y, area, ps, dt, cylinder, load, consts, substeps):
     """Nominal plant advanced over ``dt`` by RK4 with the inputs held; end stops are inelastic.
 
@@ -71,15 +85,7 @@ def plant_step(y, area, ps, dt, cylinder, load, consts, substeps):
         k2 = _derivatives(y + 0.5 * h * k1, area, ps, cylinder, load, consts)
         k3 = _derivatives(y + 0.5 * h * k2, area, ps, cylinder, load, consts)
         k4 = _derivatives(y + h * k3, area, ps, cylinder, load, consts)
-        y = y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        if y[0] < 0.0:
-            y[0] = 0.0
-            y[1] = max(y[1], 0.0)
-        elif y[0] > cylinder.stroke:
-            y[0] = cylinder.stroke
-            y[1] = min(y[1], 0.0)
-        y[2] = max(y[2], 1e3)
-        y[3] = max(y[3], 1e3)
+        y = _clamp_state(y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), cylinder.stroke)
     return y
 
 
@@ -204,15 +210,7 @@ def plant_step_chemofluidic(y, area, pr, dt, cylinder, load, consts, substeps):
         k2 = _derivatives_chemofluidic(y + 0.5 * h * k1, area, pr, cylinder, load, consts)
         k3 = _derivatives_chemofluidic(y + 0.5 * h * k2, area, pr, cylinder, load, consts)
         k4 = _derivatives_chemofluidic(y + h * k3, area, pr, cylinder, load, consts)
-        y = y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        if y[0] < 0.0:
-            y[0] = 0.0
-            y[1] = max(y[1], 0.0)
-        elif y[0] > cylinder.stroke:
-            y[0] = cylinder.stroke
-            y[1] = min(y[1], 0.0)
-        y[2] = max(y[2], 1e3)
-        y[3] = max(y[3], 1e3)
+        y = _clamp_state(y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), cylinder.stroke)
     return y
 
 
