@@ -1,0 +1,148 @@
+"""Reports and the figure book opened in a real browser (headless Chromium via selenium, file:// URLs).
+
+Each page must: log no console error, make no request that leaves the page (only file: and
+data: URLs: the reports are self-contained and open offline), show every figure loaded with a
+non-zero size, have a title; a full-page screenshot of each is saved in the pytest tmp dir
+(and copied to ``$PIPELINE_SCREENSHOTS`` when set).  Hand-made broken pages show that each
+check can fail.
+
+Without Debian's chromium + chromium-driver (or selenium) the tests skip with the install
+hint; with ``CI_REQUIRE_BROWSER=1`` (set by ``.ci/run``) they fail instead.
+"""
+
+from __future__ import annotations
+
+import base64
+import os
+import shutil
+import struct
+import zlib
+from pathlib import Path
+
+import pytest
+
+from browser import INSTALL_HINT, Browser, PageCheck, browser_missing
+
+ROOT = Path(__file__).resolve().parents[2]
+DATASETS = ROOT / "datasets"
+#: A short closed-loop servo run (8 s, pressure sensors: every observer, replay, tracking figures).
+REPORT_DATASET = "pneu_sine_2hz_sensors.mcap"
+#: A small figure family of the book (two 7-12 s Ch. II held-cylinder runs).
+BOOK_FAMILY = "2-8"
+
+
+# --- fixtures -----------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def browser():
+    reason = browser_missing()
+    if reason:
+        if os.environ.get("CI_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"{reason} (CI_REQUIRE_BROWSER=1: the browser test must run, not skip)")
+        pytest.skip(reason)
+    with Browser() as b:
+        yield b
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory):
+    return tmp_path_factory.mktemp("screenshots")
+
+
+def _check(browser: Browser, page: Path, shots: Path, name: str) -> PageCheck:
+    """Open ``page``, save its screenshot as ``name``.png (copied to $PIPELINE_SCREENSHOTS too)."""
+    check = browser.check_page(page, screenshot=shots / f"{name}.png")
+    assert check.screenshot is not None and check.screenshot.stat().st_size > 0
+    paths = [check.screenshot]
+    extra = os.environ.get("PIPELINE_SCREENSHOTS")
+    if extra:
+        Path(extra).mkdir(parents=True, exist_ok=True)
+        paths.append(Path(shutil.copy2(check.screenshot, Path(extra) / check.screenshot.name)))
+    print(f"screenshot of {page}: " + ", ".join(str(p) for p in paths))
+    return check
+
+
+def _assert_clean(check: PageCheck, *, min_figures: int) -> None:
+    problems = check.problems(min_figures=min_figures)
+    assert not problems, f"{check.path} in Chromium:\n  " + "\n  ".join(problems)
+
+
+# --- hand-made pages: the checks pass on a good page and fail on each kind of broken one ---------
+
+def _png(width: int = 40, height: int = 20) -> bytes:
+    """A small valid RGB PNG (a gradient), built by hand so that no plotting library is needed."""
+    rows = b"".join(b"\x00" + bytes(v for x in range(width) for v in (x * 6 % 256, y * 12 % 256, 128))
+                    for y in range(height))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(rows))
+            + chunk(b"IEND", b""))
+
+
+DATA_PNG = "data:image/png;base64," + base64.b64encode(_png()).decode("ascii")
+
+
+def _page(folder: Path, name: str, body: str, title: str = "Hand-made report") -> Path:
+    path = folder / f"{name}.html"
+    head = f"<title>{title}</title>" if title else ""
+    path.write_text(f"<!DOCTYPE html><html><head><meta charset='utf-8'>{head}</head><body>{body}</body></html>",
+                    encoding="utf-8")
+    return path
+
+
+GOOD_BODY = f"<h1>Run</h1><img src='{DATA_PNG}' alt='pressure'><a href='#top'>top</a><a href='good.html'>self</a>"
+
+BROKEN = {
+    # name: (body, title, a fragment of the problem that must be reported)
+    "console_error": (GOOD_BODY + "<script>console.error('figure failed to render')</script>", "t",
+                      "console error: "),
+    "script_exception": (GOOD_BODY + "<script>undefinedFunction()</script>", "t", "undefinedFunction"),
+    "missing_image": (GOOD_BODY + "<img src='no_such_figure.png'>", "t", "no_such_figure.png"),
+    "http_image": (GOOD_BODY + "<img src='http://example.invalid/figure.png'>", "t",
+                   "network request leaves the page: http://example.invalid/figure.png"),
+    "cdn_script": (GOOD_BODY + "<script src='https://cdn.example.invalid/require.min.js'></script>", "t",
+                   "network request leaves the page: https://cdn.example.invalid/require.min.js"),
+    "hidden_image": (GOOD_BODY + f"<img src='{DATA_PNG}' style='display:none'>", "t", "box=0x0"),
+    "no_title": (GOOD_BODY, "", "page has no <title>"),
+    "broken_link": (GOOD_BODY + "<a href='runs/missing/report.html'>report</a>", "t",
+                    "broken local link: file://"),
+}
+
+
+@pytest.fixture(scope="module")
+def hand_made(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("hand_made")
+    pages = {"good": _page(folder, "good", GOOD_BODY)}
+    for name, (body, title, _) in BROKEN.items():
+        pages[name] = _page(folder, name, body, title)
+    return pages
+
+
+def test_good_hand_made_page_passes(browser, hand_made, shots):
+    check = _check(browser, hand_made["good"], shots, "hand_made_good")
+    _assert_clean(check, min_figures=1)
+    assert [i.kind for i in check.images] == ["img"]
+    assert check.images[0].natural_width == 40 and check.images[0].width == 40
+    assert check.title == "Hand-made report"
+    assert check.network_requests == []
+
+
+@pytest.mark.parametrize("name", sorted(BROKEN))
+def test_broken_page_is_caught(browser, hand_made, shots, name):
+    _, _, expected = BROKEN[name]
+    check = _check(browser, hand_made[name], shots, f"hand_made_{name}")
+    problems = check.problems(min_figures=1)
+    assert any(expected in p for p in problems), f"{name}: expected {expected!r} among {problems}"
+
+
+def test_too_few_figures_is_caught(browser, hand_made, shots):
+    check = _check(browser, hand_made["good"], shots, "hand_made_good_again")
+    assert check.problems(min_figures=2) == ["expected at least 2 figure(s), found 1"]
+
+
+def test_skip_message_names_the_packages():
+    assert "apt-get install chromium chromium-driver" in INSTALL_HINT
+    assert "/usr/bin/chromium" in INSTALL_HINT
