@@ -119,7 +119,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         initial = float(to_si(initial, args.initial_pressure_unit, expect="Pa"))
     result = run_log(args.log, args.output, params=args.params, config=args.config, criteria=args.criteria,
                      derivatives=args.derivatives, initial_pressure=initial if initial is not None else 101325.0,
-                     partner=args.partner, valve_source=args.valve_source)
+                     partner=args.partner, valve_source=args.valve_source, report=not args.no_report)
     crit = result.summary.get("criteria", [])
     for c in crit:
         mark = {True: "PASS", False: "FAIL", None: "skip"}[c.get("passed")]
@@ -133,7 +133,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"{mark:4s}  {c.get('name', '?'):40s} {detail}")
     passed = sum(c.get("passed") is True for c in crit)
     failed = sum(c.get("passed") is False for c in crit)
-    print(f"{passed} passed, {failed} failed; outputs in {args.output}")
+    report = f"; report {result.paths['report.html']}" if "report.html" in result.paths else ""
+    print(f"{passed} passed, {failed} failed; outputs in {args.output}{report}")
     return EXIT_CRITERION_FAILED if result.status else EXIT_OK
 
 
@@ -181,7 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="audit one log: observers offline, model replay, tracking, pass/fail criteria",
                          description="Ingest, condition, run every observer offline, replay the plant model, "
                                      "compute the audit and tracking metrics and the pass/fail criteria; write "
-                                     "OUT/summary.json, OUT/derived.parquet and OUT/derived.mcap.",
+                                     "OUT/summary.json, OUT/derived.parquet, OUT/derived.mcap and the HTML "
+                                     "report OUT/report.html.",
                          epilog="Exit codes: 0 all criteria pass, 1 a criterion failed, 2 bad input.")
     run.add_argument("log", help="the log file (.mcap, .csv)")
     run.add_argument("-o", "--output", required=True, help="output folder")
@@ -196,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--partner", help="the sensors/observer partner log (default: found by name beside LOG)")
     run.add_argument("--valve-source", choices=("auto", "valve_area", "spool_position"), default="auto",
                      help="where the observers take the valve opening from")
+    run.add_argument("--no-report", action="store_true", help="skip OUT/report.html (the notebook-rendered report)")
     run.set_defaults(func=_cmd_run)
 
     ide = sub.add_parser("identify", help="fit the observer's parameters from a run with pressure sensors",

@@ -73,6 +73,7 @@ SCHEMA_VERSION = "1.0"
 SUMMARY_NAME = "summary.json"
 PARQUET_NAME = "derived.parquet"
 MCAP_NAME = "derived.mcap"
+REPORT_NAME = "report.html"
 #: Topic prefix of the derived MCAP.
 DERIVED_PREFIX = "/derived"
 #: Channel groups written to the derived MCAP.
@@ -88,6 +89,9 @@ class RunResult:
     status: int
     summary: dict[str, Any]
     paths: dict[str, Path] = field(default_factory=dict)
+    #: wall seconds of the HTML report (kernel start included); None without a report.  Not in summary.json,
+    #: which the report itself displays and which must not change when the report is re-rendered.
+    report_seconds: float | None = None
 
 
 # ------------------------------------------------------------------------------------------- stages
@@ -603,8 +607,8 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
             initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, partner: str | os.PathLike | None = None,
             valve_source: str = "auto", observers: tuple[str, ...] = OBSERVERS,
             ukf_max_samples: int | None = UKF_MAX_SAMPLES, derivative_method: str = "auto",
-            settle: float = DEFAULT_SETTLE, write_mcap: bool = True) -> RunResult:
-    """Audit one log end to end and write ``outdir/summary.json``, ``derived.parquet``, ``derived.mcap``.
+            settle: float = DEFAULT_SETTLE, write_mcap: bool = True, report: bool = True) -> RunResult:
+    """Audit one log end to end and write ``outdir/summary.json``, ``derived.parquet``, ``derived.mcap``, ``report.html``.
 
     Args:
         path: the log (any format the ingest stage reads).
@@ -624,6 +628,8 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
         derivative_method: the condition stage's zero-lag method (``auto``, ``savgol``, ``kalman``).
         settle: seconds at the start excluded from the tracking metrics.
         write_mcap: False skips ``derived.mcap``.
+        report: False skips ``report.html`` (:func:`pipeline.report.render_report`, rendered from the files
+            in the temporary folder before anything is moved into ``outdir``).
 
     Returns:
         :class:`RunResult`.
@@ -730,7 +736,7 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
         "criteria_config": crit.to_json(),
         "criteria": entries,
         "outputs": {"summary": SUMMARY_NAME, "derived_parquet": PARQUET_NAME,
-                    "derived_mcap": MCAP_NAME if write_mcap else None},
+                    "derived_mcap": MCAP_NAME if write_mcap else None, "report": REPORT_NAME if report else None},
         "timings": timings,
     }
 
@@ -769,13 +775,21 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
         summary = _clean(summary)
         validate_summary(summary)
         write_json_atomic(summary, tmp / SUMMARY_NAME)
-        names = [PARQUET_NAME] + ([MCAP_NAME] if write_mcap else []) + [SUMMARY_NAME]
+        report_seconds = None
+        if report:
+            from pipeline.report import render_report
+
+            start = _time.perf_counter()
+            render_report(tmp, tmp / REPORT_NAME)
+            report_seconds = _time.perf_counter() - start
+        names = ([PARQUET_NAME] + ([MCAP_NAME] if write_mcap else []) + ([REPORT_NAME] if report else [])
+                 + [SUMMARY_NAME])
         for name in names:
             os.replace(tmp / name, out / name)
             paths[name] = out / name
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    return RunResult(status, summary, paths)
+    return RunResult(status, summary, paths, report_seconds)
 
 
 __all__ = ["RunResult", "SCHEMA_VERSION", "run_log", "read_input", "condition_log", "validate_summary",

@@ -98,6 +98,7 @@ def test_run_and_identify_commands(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert code == (1 if summary["status"] else 0)
     assert (out / "derived.parquet").is_file() and (out / "derived.mcap").is_file()
+    assert (out / "report.html").is_file() and summary["outputs"]["report"] == "report.html"
     text = capsys.readouterr().out
     assert "passed" in text and "failed" in text
 

@@ -31,7 +31,7 @@ def runs(tmp_path_factory):
     for name, opts in (("ch2_vessel_open_1s.mcap", {}), ("pneu_sine_2hz_sensors.mcap", {}),
                        ("pneu_sine_0p5hz_observer.mcap", FAST), ("chemo_sine_1hz_sensors.mcap", {})):
         folder = tmp_path_factory.mktemp(Path(name).stem)
-        out[name] = (run_log(DATASETS / name, folder / "out", **opts), folder / "out")
+        out[name] = (run_log(DATASETS / name, folder / "out", **opts, report=False), folder / "out")
     return out
 
 
@@ -148,10 +148,10 @@ def test_derived_mcap_is_valid_and_matches_the_parquet(runs):
 def test_params_file_overrides_the_rig(tmp_path):
     params = tmp_path / "festo_cd.toml"
     params.write_text('kind = "pneumatic"\nbase = "festo_slt20"\n[valve]\ndischarge_coefficient = 0.6\n')
-    a = run_log(DATASETS / "pneu_sine_2hz_sensors.mcap", tmp_path / "a", params=params, observers=("energy",))
+    a = run_log(DATASETS / "pneu_sine_2hz_sensors.mcap", tmp_path / "a", params=params, observers=("energy",), report=False)
     assert a.summary["rig"]["from"] == "params"
     assert a.summary["parameters"]["valve"]["discharge_coefficient"] == 0.6
-    b = run_log(DATASETS / "pneu_sine_2hz_sensors.mcap", tmp_path / "b", observers=("energy",))
+    b = run_log(DATASETS / "pneu_sine_2hz_sensors.mcap", tmp_path / "b", observers=("energy",), report=False)
     ea = pd.read_parquet(tmp_path / "a" / PARQUET_NAME)["observer/energy/pressure_a"].to_numpy()
     eb = pd.read_parquet(tmp_path / "b" / PARQUET_NAME)["observer/energy/pressure_a"].to_numpy()
     assert ea[0] == eb[0] and np.max(np.abs(ea - eb)) > 1e3  # a smaller Cd fills the chamber more slowly
@@ -161,8 +161,8 @@ def test_criteria_decide_the_status(tmp_path):
     log = DATASETS / "ch2_water_calibration.mcap"
     crit = tmp_path / "crit.toml"
     crit.write_text("[criteria]\nwater_cd = 0.5\n")
-    strict = run_log(log, tmp_path / "strict", criteria=crit)
-    default = run_log(log, tmp_path / "default")
+    strict = run_log(log, tmp_path / "strict", criteria=crit, report=False)
+    default = run_log(log, tmp_path / "default", report=False)
     cd = default.summary["metrics"]["replay"]["water_calibration"]["cd_fit"]
     expected = 0 if abs(cd - 0.78) <= 0.05 * 0.78 else 1
     assert default.status == expected
@@ -175,9 +175,9 @@ def test_rerun_replaces_only_its_files(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / "notes.txt").write_text("keep me")
-    run_log(DATASETS / "ch2_cyl_1in_pulses.mcap", out)
+    run_log(DATASETS / "ch2_cyl_1in_pulses.mcap", out, report=False)
     first = (out / SUMMARY_NAME).read_text()
-    run_log(DATASETS / "ch2_cyl_1in_pulses.mcap", out)
+    run_log(DATASETS / "ch2_cyl_1in_pulses.mcap", out, report=False)
     assert (out / "notes.txt").read_text() == "keep me"
     assert json.loads((out / SUMMARY_NAME).read_text())["source"] == json.loads(first)["source"]
 
@@ -189,7 +189,7 @@ def test_rerun_replaces_only_its_files(tmp_path):
 def test_bad_input_is_a_pipeline_error_with_exit_code_2(tmp_path, make, exc_name):
     path = make(tmp_path)
     with pytest.raises(PipelineError) as info:
-        run_log(path, tmp_path / "out")
+        run_log(path, tmp_path / "out", report=False)
     assert info.value.exit_code == EXIT_BAD_INPUT
     assert not (tmp_path / "out" / SUMMARY_NAME).exists()
 
@@ -199,14 +199,14 @@ def test_bad_params_and_criteria_files(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('base = "festo_slt20"\n[valve]\ndischarge_coefficient = 1.7\n')
     with pytest.raises(PipelineError) as info:
-        run_log(log, tmp_path / "o1", params=bad)
+        run_log(log, tmp_path / "o1", params=bad, report=False)
     assert info.value.exit_code == EXIT_BAD_INPUT
     crit = tmp_path / "crit.toml"
     crit.write_text("[criteria]\nobserver_band = \"0.5 furlong\"\n")
     with pytest.raises(PipelineError):
-        run_log(log, tmp_path / "o2", criteria=crit)
+        run_log(log, tmp_path / "o2", criteria=crit, report=False)
     with pytest.raises(PipelineError):
-        run_log(log, tmp_path / "o3", derivatives="analog")
+        run_log(log, tmp_path / "o3", derivatives="analog", report=False)
 
 
 def test_unknown_rig_in_the_metadata_needs_params(tmp_path):
@@ -217,8 +217,8 @@ def test_unknown_rig_in_the_metadata_needs_params(tmp_path):
     path = tmp_path / "norig.mcap"
     write_mcap(log, path)
     with pytest.raises(PipelineError, match="params"):
-        run_log(path, tmp_path / "out")
+        run_log(path, tmp_path / "out", report=False)
     res = run_log(path, tmp_path / "out", params=Path(__file__).resolve().parents[1] / "pipeline" / "physics"
-                  / "rigs" / "ch2_vessel.toml")
+                  / "rigs" / "ch2_vessel.toml", report=False)
     assert res.summary["rig"]["name"] == "ch2_vessel" and math.isfinite(
         res.summary["metrics"]["replay"]["replay/pressure_vessel"]["measured"]["nrmse"])

@@ -65,12 +65,12 @@ def _warm_up(workdir: Path) -> None:
     from pipeline.run import run_log
 
     short, _ = benchmark_log(workdir, scale=5.0 / FULL_DURATION)
-    run_log(short, workdir / "warmup_out", ukf_max_samples=0)
+    run_log(short, workdir / "warmup_out", ukf_max_samples=0, report=False)
 
 
 def _cold_run(path: Path, out: Path) -> dict[str, Any]:
     code = ("import json, sys, time; t = time.perf_counter(); from pipeline.run import run_log; "
-            f"r = run_log({str(path)!r}, {str(out)!r}); "
+            f"r = run_log({str(path)!r}, {str(out)!r}, report=False); "
             "print(json.dumps({'seconds': time.perf_counter() - t, 'timings': r.summary['timings']}))")
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parents[2])
@@ -93,7 +93,7 @@ def run_run_benchmark(workdir: str | os.PathLike, scale: float = 1.0, repeats: i
     result = None
     for i in range(max(1, int(repeats))):
         start = time.perf_counter()
-        result = run_log(path, folder / "run_out")
+        result = run_log(path, folder / "run_out", report=False)
         runs.append({"seconds": time.perf_counter() - start, "timings": result.summary["timings"]})
     best = min(runs, key=lambda r: r["seconds"])
     target = TARGET_SECONDS * float(scale)
