@@ -25,6 +25,8 @@ AREAS: dict[str, tuple[str, str]] = {
     "differentiate": ("pipeline.bench.differentiate", "run_differentiation_benchmark"),
     "observers": ("pipeline.bench.observers", "run_observer_benchmark"),
     "run": ("pipeline.bench.run", "run_run_benchmark"),
+    "report": ("pipeline.bench.report", "run_report_benchmark"),
+    "book": ("pipeline.bench.report", "run_book_benchmark"),
 }
 
 
