@@ -138,6 +138,16 @@ def test_broken_page_is_caught(browser, hand_made, shots, name):
     assert any(expected in p for p in problems), f"{name}: expected {expected!r} among {problems}"
 
 
+def test_screenshot_is_full_page(browser, tmp_path, shots):
+    tall = _page(tmp_path, "tall", f"<div style='height:3000px'>tall</div><img src='{DATA_PNG}' alt='last'>")
+    check = _check(browser, tall, shots, "hand_made_tall")
+    _assert_clean(check, min_figures=1)
+    png = check.screenshot.read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = struct.unpack(">II", png[16:24])
+    assert height > 3000 > width  # the whole scroll height, not the 900 px window
+
+
 def test_too_few_figures_is_caught(browser, hand_made, shots):
     check = _check(browser, hand_made["good"], shots, "hand_made_good_again")
     assert check.problems(min_figures=2) == ["expected at least 2 figure(s), found 1"]
@@ -146,3 +156,60 @@ def test_too_few_figures_is_caught(browser, hand_made, shots):
 def test_skip_message_names_the_packages():
     assert "apt-get install chromium chromium-driver" in INSTALL_HINT
     assert "/usr/bin/chromium" in INSTALL_HINT
+
+
+# --- the real pages: a per-log report and the figure book ----------------------------------------
+
+@pytest.fixture(scope="module")
+def run_report(tmp_path_factory):
+    """``run_log`` (report on, the default) on a short closed-loop servo log: (run folder, summary)."""
+    from pipeline.run import run_log
+
+    out = tmp_path_factory.mktemp("run") / "out"
+    result = run_log(DATASETS / REPORT_DATASET, out)
+    assert result.summary["outputs"]["report"] == "report.html"
+    return out, result.summary
+
+
+@pytest.fixture(scope="module")
+def book(tmp_path_factory):
+    """The figure book restricted to one small family (its runs with their reports)."""
+    from pipeline.book import reproduce
+
+    out = tmp_path_factory.mktemp("book") / "dissertation"
+    reproduce(out, DATASETS, workers=2, families=[BOOK_FAMILY])
+    return out
+
+
+def _expected_figures(run_dir: Path, summary: dict) -> int:
+    """How many figures the report is meant to show (the figures module's own choice for this run)."""
+    import matplotlib.pyplot as plt
+
+    from pipeline.report import figures
+
+    made = figures.report_figures(summary, figures.load_derived(run_dir))
+    for fig in made:
+        plt.close(fig.figure)
+    return len(made)
+
+
+def test_run_report_in_browser(browser, run_report, shots):
+    run_dir, summary = run_report
+    expected = _expected_figures(run_dir, summary)
+    assert expected >= 3, "a closed-loop servo run with pressure sensors has observer, position and replay figures"
+    check = _check(browser, run_dir / "report.html", shots, "run_report")
+    _assert_clean(check, min_figures=expected)
+
+
+def test_book_index_and_family_page_in_browser(browser, book, shots):
+    index = _check(browser, book / "index.html", shots, "book_index")
+    _assert_clean(index, min_figures=0)
+    pages = [p for p in index.local_links if p.suffix == ".html" and p.parent == book]
+    assert pages, f"the index links to no family page: {index.local_links}"
+    family = _check(browser, pages[0], shots, f"book_{pages[0].stem}")
+    _assert_clean(family, min_figures=1)
+    reports = [p for p in family.local_links if p.name == "report.html"]
+    assert reports, f"family page {pages[0].name} links to no per-log report: {family.local_links}"
+    # one of the linked per-log reports, of another kind than the servo run above (Ch. II held cylinder)
+    report = _check(browser, reports[0], shots, f"book_report_{reports[0].parent.name}")
+    _assert_clean(report, min_figures=1)
