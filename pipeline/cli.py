@@ -152,6 +152,37 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _parse_bytes(text: str) -> int:
+    """``--memory-limit``: a byte count or a pint quantity (``4GB``, ``3.5 GiB``) -> bytes."""
+    from pipeline.units import ureg
+
+    try:
+        return int(float(text))
+    except ValueError:
+        pass
+    try:
+        return int(ureg.Quantity(text).to("byte").magnitude)
+    except Exception as exc:  # pint raises several kinds
+        raise argparse.ArgumentTypeError(f"not a memory size: {text!r} ({exc})") from exc
+
+
+def _cmd_batch(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from pipeline.batch import BatchOptions, format_table, run_batch
+
+    options = BatchOptions(
+        workers=args.workers if args.workers is not None else BatchOptions().workers, scheduler=args.scheduler,
+        force=args.force, timeout=args.timeout, memory_limit=args.memory_limit,
+        history=Path(args.history) if args.history else None, regression_threshold=args.regression_threshold,
+        params=args.params, config=args.config, criteria=args.criteria, report=not args.no_report,
+        progress=args.progress)
+    result = run_batch(args.inputs, args.output, options)
+    print(format_table(result.summary))
+    print("outputs: " + ", ".join(f"{k} {v}" for k, v in result.paths.items()))
+    return result.status
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m pipeline",
@@ -210,6 +241,32 @@ def build_parser() -> argparse.ArgumentParser:
     ide.add_argument("--rig", help="base rig name or file (default: the log's rig)")
     ide.add_argument("--what", nargs="*", help="parameters to fit (default: all the data support)")
     ide.set_defaults(func=_cmd_identify)
+
+    bat = sub.add_parser("batch", help="every log under folders/files through `run`, in parallel, incremental",
+                         description="Process every log (*.mcap, *.csv, recursively) under the inputs as `run` "
+                                     "does, in a local process pool or on a Dask cluster; per-log outputs in "
+                                     "OUT/runs/<key>/, OUT/summary.json, OUT/index.html, OUT/junit.xml. Logs whose "
+                                     "output is complete and unchanged are reused (see docs/BATCH.md).",
+                         epilog="Exit codes: 0 all logs passed, 1 some criterion failed, 2 some log could not be "
+                                "processed (or bad options).")
+    bat.add_argument("inputs", nargs="+", help="log files and/or folders (searched recursively)")
+    bat.add_argument("-o", "--output", required=True, help="output folder")
+    bat.add_argument("-w", "--workers", type=int, default=None, help="local worker processes (default: 2 or CPU count)")
+    bat.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786) instead of the local pool")
+    bat.add_argument("--force", action="store_true", help="redo every log, even unchanged ones")
+    bat.add_argument("--timeout", type=float, default=None, help="seconds per log; a slower log is killed and recorded")
+    bat.add_argument("--memory-limit", type=_parse_bytes, default=None,
+                     help="address-space limit per worker (bytes or e.g. 4GB); exceeding it records MemoryError")
+    bat.add_argument("--history", help="folder keeping each night's batch summary (trends, regressions)")
+    bat.add_argument("--regression-threshold", type=float, default=0.10,
+                     help="relative worsening of a key metric flagged as a regression (default: %(default)s)")
+    bat.add_argument("--params", help="rig parameter file used for every log (as `run --params`)")
+    bat.add_argument("--config", help="ingest rig config (TOML) for every log")
+    bat.add_argument("--criteria", help="criteria TOML for every log")
+    bat.add_argument("--no-report", action="store_true", help="skip the per-log report.html")
+    bat.add_argument("--progress", choices=("auto", "bar", "lines", "none"), default="auto",
+                     help="progress display: bar on a terminal, lines otherwise (default: %(default)s)")
+    bat.set_defaults(func=_cmd_batch)
 
     ben = sub.add_parser("bench", help="speed and accuracy benchmarks, each beside a baseline from the same run",
                          description="Run the benchmark suite; every figure is printed beside its baseline "
