@@ -17,8 +17,12 @@ import pandas as pd
 __all__ = [
     "KEY_METRIC_UNITS",
     "KEY_METRIC_LABELS",
+    "criteria_table",
     "display_value",
+    "header_table",
     "key_metrics",
+    "metrics_table",
+    "parameters_table",
 ]
 
 #: key -> (SI unit, display unit), pint syntax ("" = dimensionless).
@@ -143,3 +147,163 @@ def display_value(value: float | None, si_unit: str, display_unit: str) -> float
     from pipeline.units import ureg
 
     return float(ureg.Quantity(value, si_unit or "dimensionless").to(display_unit or "dimensionless").magnitude)
+
+
+# --------------------------------------------------------------------------------------------- tables
+
+#: SI unit of a criterion -> the unit it is shown in (the dissertation states observer errors in atm).
+_CRITERION_DISPLAY = {"Pa": "atm", "s": "ms", "Hz": "Hz", "": ""}
+
+
+def _text(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_text(v) for v in value) if value else "-"
+    if isinstance(value, Mapping):
+        return "; ".join(f"{k}={_text(v)}" for k, v in sorted(value.items())) or "-"
+    return str(value)
+
+
+def _shown(value: Any, si: str, display: str, digits: int = 4) -> str:
+    """A number (or ``[low, high]`` band) in ``display`` units, ``digits`` significant digits; "-" for null."""
+    if isinstance(value, (list, tuple)):
+        parts = [_shown(v, si, display, digits) for v in value]
+        return "[" + ", ".join(parts) + "]"
+    number = _num(value)
+    if number is None:
+        return "-"
+    return f"{display_value(number, si, display):.{digits}g}"
+
+
+def header_table(summary: Mapping[str, Any]) -> pd.DataFrame:
+    """What was run on what: rig, experiment, source file, completeness, warnings, software, options, parameters.
+
+    Columns ``field``, ``value`` (text).  Nothing volatile (timings) is shown, so equal summaries give equal tables.
+    """
+    rig = summary.get("rig") or {}
+    exp = summary.get("experiment") or {}
+    src = summary.get("source") or {}
+    rig_text = _text(rig.get("name"))
+    if rig.get("kind"):
+        rig_text += f" ({rig['kind']})"
+    if rig.get("from"):
+        rig_text += f", from {rig['from']}"
+    if rig.get("log_rig") and rig.get("log_rig") != rig.get("name"):
+        rig_text += f"; the log names {rig['log_rig']}"
+    warnings = summary.get("warnings") or []
+    rows = [
+        ("rig", rig_text),
+        ("experiment", _text(exp.get("name"))),
+        ("kind", _text(exp.get("kind"))),
+        ("mode", _text(exp.get("mode"))),
+        ("dissertation figures", _text(exp.get("figures"))),
+        ("description", _text(exp.get("description"))),
+        ("settings", _text(exp.get("settings"))),
+        ("source file", _text(src.get("file") or src.get("name"))),
+        ("source sha256", _text(src.get("sha256"))),
+        ("source format, bytes", f"{_text(src.get('format'))}, {_text(src.get('bytes'))}"),
+        ("completeness", _text(summary.get("completeness"))),
+        ("warnings", "; ".join(str(w) for w in warnings) if warnings else "none"),
+        ("status", f"{_text(summary.get('status'))}: {_text(summary.get('status_text'))}"),
+        ("software version", _text(summary.get("software_version"))),
+        ("summary schema", _text(summary.get("schema_version"))),
+        ("options", _text(summary.get("options"))),
+        ("parameters file", _text(rig.get("parameters_file")) if rig.get("parameters_file")
+         else "none (rig named by the log metadata)"),
+        ("parameters sha256", _text(rig.get("parameters_sha256"))),
+    ]
+    return pd.DataFrame(rows, columns=["field", "value"])
+
+
+def criteria_table(summary: Mapping[str, Any]) -> pd.DataFrame:
+    """One row per ``summary["criteria"]`` entry, in order.
+
+    Columns: ``criterion``, ``result`` (PASS / FAIL / skipped from ``passed``), ``value``, ``threshold`` (display
+    units: Pa -> atm, s -> ms), ``unit``, ``source / reason`` (chapter, the reason it was skipped or could not be
+    computed, and any note such as "threshold is ours").
+    """
+    rows = []
+    for c in summary.get("criteria") or []:
+        passed = c.get("passed")
+        result = "PASS" if passed is True else "FAIL" if passed is False else "skipped"
+        si = c.get("unit") or ""
+        display = _CRITERION_DISPLAY.get(si, si)
+        words = [str(c["source"])] if c.get("source") else []
+        if c.get("reference"):
+            words.append(f"vs {c['reference']}")
+        for key in ("reason", "note"):
+            if c.get(key):
+                words.append(str(c[key]))
+        rows.append((c.get("name", "-"), result, _shown(c.get("value"), si, display),
+                     _shown(c.get("threshold"), si, display), display or "1", " — ".join(words) or "-"))
+    return pd.DataFrame(rows, columns=["criterion", "result", "value", "threshold", "unit", "source / reason"])
+
+
+def metrics_table(summary: Mapping[str, Any]) -> pd.DataFrame:
+    """The applicable :func:`key_metrics` in display units (:data:`KEY_METRIC_UNITS`), 4 significant digits.
+
+    Columns ``metric`` (label), ``value``, ``unit``, ``key``; metrics that do not apply (None) are left out.
+    """
+    rows = []
+    for key, value in key_metrics(summary).items():
+        if value is None:
+            continue
+        si, display = KEY_METRIC_UNITS[key]
+        rows.append((KEY_METRIC_LABELS[key], _shown(value, si, display), display or "1", key))
+    return pd.DataFrame(rows, columns=["metric", "value", "unit", "key"])
+
+
+# units of parameters that the parameter-file schema does not list (derived by the loader)
+_EXTRA_PARAMETER_UNITS = {
+    "products.saturated_liquid_enthalpy": "J/kg",
+    "products.vaporisation_enthalpy": "J/kg",
+}
+
+
+def _parameter_units(kind: str | None) -> dict[str, str]:
+    """dotted name -> SI unit, from the rig parameter schema of :mod:`pipeline.physics.params`."""
+    try:
+        from pipeline.physics import params
+        schemas = getattr(params, "_SCHEMAS")  # the one place the units of the parameter tree are written
+    except (ImportError, AttributeError):
+        return dict(_EXTRA_PARAMETER_UNITS)
+    out = dict(_EXTRA_PARAMETER_UNITS)
+    for schema_kind, sections in schemas.items():
+        if kind is not None and schema_kind != kind:
+            continue
+        for section, specs in sections.items():
+            for key, spec in specs.items():
+                unit = getattr(spec, "unit", None)
+                if unit is not None:
+                    out.setdefault(f"{section}.{key}" if section else key, unit or "1")
+                    if section == "products" and key in ("gas_constant", "gamma", "temperature"):
+                        out.setdefault(f"products.gas.{key}", unit or "1")
+    return out
+
+
+def parameters_table(summary: Mapping[str, Any]) -> pd.DataFrame:
+    """The rig parameter tree actually used (``summary["parameters"]``), flattened.
+
+    Columns ``name`` (dotted), ``value`` (SI, as stored), ``unit`` (SI unit from the parameter schema, "1" for
+    dimensionless, "-" when unknown).
+    """
+    kind = (summary.get("rig") or {}).get("kind")
+    units = _parameter_units(kind)
+    rows: list[tuple[str, str, str]] = []
+
+    def walk(tree: Mapping[str, Any], prefix: str) -> None:
+        for key in sorted(tree):
+            value = tree[key]
+            name = f"{prefix}{key}"
+            if isinstance(value, Mapping):
+                walk(value, name + ".")
+            else:
+                rows.append((name, _text(value), units.get(name, "-")))
+
+    walk(summary.get("parameters") or {}, "")
+    return pd.DataFrame(rows, columns=["name", "value", "unit"])
