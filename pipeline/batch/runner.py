@@ -59,6 +59,10 @@ LOCK_NAME = ".lock"
 PROGRESS_MODES = ("auto", "bar", "lines", "none")
 #: Keys that differ between two batches over the same inputs (timings, reuse); excluded when comparing.
 VOLATILE_KEYS = ("started", "finished", "seconds", "peak_rss_bytes", "reused", "skipped", "timings")
+#: Modules a pool worker imports before its memory limit applies (and the forkserver preloads).
+PRELOAD = ("pipeline.batch.runner", "pipeline.run", "pipeline.ingest", "pipeline.condition", "pipeline.observe.offline",
+           "pipeline.replay.models", "pipeline.replay.tracking", "pipeline.report", "scipy.signal", "scipy.special",
+           "pyarrow.parquet")
 #: Consecutive worker deaths before any task starts after which the pool gives up (a broken environment).
 _MAX_STARTUP_DEATHS = 3
 
@@ -204,11 +208,33 @@ def record_from_summary(record: dict[str, Any], summary: dict[str, Any], run_dir
     return record
 
 
+def out_of_memory(exc: BaseException) -> bool:
+    """Whether ``exc`` (or its cause) is the address-space limit being hit.
+
+    Under ``RLIMIT_AS`` a failed allocation surfaces as MemoryError (numpy, Python), OSError
+    ENOMEM (mmap, thread stacks), ImportError "failed to map segment" (a lazily loaded extension)
+    or RuntimeError "can't start new thread".
+    """
+    import errno
+
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        text = str(e).lower()
+        if (isinstance(e, MemoryError) or (isinstance(e, OSError) and e.errno == errno.ENOMEM)
+                or (isinstance(e, ImportError) and ("failed to map segment" in text or "cannot allocate" in text))
+                or (isinstance(e, RuntimeError) and "can't start new thread" in text)):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
+
+
 def error_entry(exc: BaseException, memory_limit: int | None = None) -> dict[str, str]:
     """``{"type", "message"}`` of a failed log: a PipelineError's own message, else ``internal error: ...``."""
-    if isinstance(exc, MemoryError):
+    if out_of_memory(exc):
         limit = f" (memory limit {memory_limit / 2**20:.0f} MiB per worker)" if memory_limit else ""
-        return {"type": "MemoryError", "message": f"out of memory{limit}"}
+        return {"type": "MemoryError", "message": f"out of memory{limit}: {type(exc).__name__}: {exc}"}
     if isinstance(exc, PipelineError):
         return {"type": type(exc).__name__, "message": str(exc)}
     return {"type": type(exc).__name__, "message": f"internal error: {type(exc).__name__}: {exc}"}
@@ -280,7 +306,7 @@ def process_log(task: LogTask) -> dict[str, Any]:
         record["error"] = error_entry(exc, task.memory_limit)
         record["status"] = exc.exit_code if isinstance(exc, PipelineError) else 3
         record["state"] = "error"
-        if not isinstance(exc, (PipelineError, MemoryError)):
+        if not isinstance(exc, PipelineError) and record["error"]["type"] != "MemoryError":
             print(f"batch: {src}: {record['error']['message']}\n{traceback.format_exc()}", file=sys.stderr)
     finally:
         if tmp is not None:
@@ -323,7 +349,13 @@ def _die_with_parent() -> None:
 def _worker_main(conn: Any, memory_limit: int | None) -> None:
     """A pool worker: imports, memory limit, then ``(index, task)`` in -> ``("done", index, record)`` out."""
     _die_with_parent()
-    import pipeline.run  # noqa: F401  (imports before the limit: the limit bounds the logs' own work)
+    import importlib
+
+    for name in PRELOAD:  # imports before the limit: the limit bounds the logs' own work
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            pass
 
     if memory_limit:
         import resource
@@ -341,9 +373,10 @@ def _worker_main(conn: Any, memory_limit: int | None) -> None:
             return
         index, task = message
         record = process_log(task)
-        conn.send(("done", index, record))
-        if (record.get("error") or {}).get("type") == "MemoryError":
-            return  # a fresh worker for the next log
+        retire = (record.get("error") or {}).get("type") == "MemoryError"  # a fresh worker for the next log
+        conn.send(("done", index, record, retire))
+        if retire:
+            return
 
 
 def _context() -> Any:
@@ -351,7 +384,7 @@ def _context() -> Any:
 
     if sys.platform.startswith("linux"):
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["pipeline.run", "pipeline.batch.runner"])
+        ctx.set_forkserver_preload(list(PRELOAD))
         return ctx
     return multiprocessing.get_context("spawn")
 
@@ -365,6 +398,7 @@ class _Worker:
         self.proc.start()
         child.close()
         self.ready = False
+        self.retired = False
         self.index: int | None = None
         self.started: float | None = None
 
@@ -421,6 +455,8 @@ class _LocalPool:
                                 elif message[0] == "done":
                                     on_done(message[1], message[2])
                                     w.index, w.started = None, None
+                                    if message[3]:
+                                        w.ready, w.retired = False, True
                         except (EOFError, OSError):
                             dead = True
                         dead = dead or not w.proc.is_alive()
@@ -430,7 +466,7 @@ class _LocalPool:
                             on_done(w.index, _error_record(tasks[w.index], WorkerDiedError(
                                 f"worker process died while processing the log (exit code {code})"),
                                 time.monotonic() - (w.started or time.monotonic())))
-                        elif not w.ready:
+                        elif not w.ready and not w.retired:
                             startup_deaths += 1
                             if startup_deaths > _MAX_STARTUP_DEATHS:
                                 raise WorkerDiedError(f"batch workers die while starting (exit code "
@@ -484,7 +520,7 @@ def _run_dask(address: str, tasks: Sequence[LogTask], options: BatchOptions,
         token = secrets.token_hex(4)
         futures = {client.submit(_dask_task, task, options.timeout, options.memory_limit, pure=False,
                                  key=f"pipeline-batch-{task.key}-{token}"): i for i, task in enumerate(tasks)}
-        for future in as_completed(futures):
+        for future in as_completed(list(futures), loop=client.loop):
             i = futures[future]
             try:
                 record = future.result()
