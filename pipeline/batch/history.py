@@ -48,6 +48,7 @@ __all__ = [
     "load_history",
     "match_previous",
     "night_label",
+    "parse_timestamp",
     "regressions",
     "save_night",
     "with_tonight",
@@ -159,13 +160,14 @@ def night_label(batch_summary: Mapping[str, Any]) -> str:
     portable in file names; sub-seconds dropped, a collision gets a suffix).
     """
     finished = batch_summary.get("finished")
-    moment = _parse_time(finished)
+    moment = parse_timestamp(finished)
     if moment is None:
         raise BadInputError(f"batch summary: 'finished' is not an ISO-8601 timestamp: {finished!r}")
     return moment.strftime("%Y-%m-%dT%H-%M-%SZ")
 
 
-def _parse_time(text: Any) -> datetime | None:
+def parse_timestamp(text: Any) -> datetime | None:
+    """An ISO-8601 timestamp as an aware UTC datetime (naive = UTC), or None if it is not one."""
     if not isinstance(text, str):
         return None
     try:
@@ -230,7 +232,7 @@ def _night_problem(data: Any) -> str | None:
     version = data.get("schema_version")
     if not isinstance(version, str) or version.split(".")[0] != _SCHEMA_MAJOR:
         return f"schema_version {version!r} is not {_SCHEMA_MAJOR}.x"
-    if _parse_time(data.get("finished")) is None:
+    if parse_timestamp(data.get("finished")) is None:
         return f"'finished' is not an ISO-8601 timestamp: {data.get('finished')!r}"
     logs = data.get("logs")
     if not isinstance(logs, list) or not all(isinstance(log, dict) and "key" in log for log in logs):
@@ -266,7 +268,7 @@ def load_history(history_dir: Path, warnings: list[str] | None = None) -> list[d
         if problem:
             problems.append(f"history: skipped {path}: {problem}")
             continue
-        moment = _parse_time(data["finished"])
+        moment = parse_timestamp(data["finished"])
         assert moment is not None  # checked by _night_problem
         found.append((moment, path.name, data))
     found.sort(key=lambda item: (item[0], item[1]))
