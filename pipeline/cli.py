@@ -183,6 +183,28 @@ def _cmd_batch(args: argparse.Namespace) -> int:
     return result.status
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from pipeline.book import reproduce
+    from pipeline.book.pages import family_measured
+
+    def progress(stage: str, done: int, total: int, item: str) -> None:
+        if args.progress:
+            print(f"{stage} {done}/{total} {item}", file=sys.stderr, flush=True)
+
+    result = reproduce(Path(args.output), Path(args.datasets), workers=args.workers, families=args.family or None,
+                       progress=progress)
+    for fam in result.families:
+        print(f"{fam.family.id:22s} {fam.verdict:15s} claimed: {fam.family.claim} | measured: {family_measured(fam)}")
+    print(f"wrote {result.index} ({len(result.pages)} pages, {len(result.runs)} runs) in {result.timings['total']:.1f} s")
+    broken = result.internal_errors
+    for rec in broken:
+        print(f"error: run of {rec.source} failed: {rec.error.splitlines()[0]}", file=sys.stderr)
+    # non-reproduced claims are findings (exit 0); a run that crashed is a bug: the book is incomplete
+    return EXIT_INTERNAL if broken else EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m pipeline",
@@ -277,6 +299,20 @@ def build_parser() -> argparse.ArgumentParser:
     ben.add_argument("--workdir", default="reports/bench", help="scratch folder for generated inputs (default: %(default)s)")
     ben.add_argument("-o", "--output", default="reports/bench/results.json", help="results file (default: %(default)s)")
     ben.set_defaults(func=_cmd_bench)
+    rep = sub.add_parser("reproduce", help="the dissertation figure book: every figure family, claim vs measured",
+                         description="Run the pipeline (with per-log reports) on the shipped datasets and write "
+                                     "OUT/index.html plus one page per dissertation figure family and numeric "
+                                     "claim: the claim, our measured number, REPRODUCED / NOT REPRODUCED / PARTLY, "
+                                     "the figures and links to each run's report (see docs/BOOK.md).",
+                         epilog="Exit codes: 0 the book is written (claims not reproduced are findings), 2 bad "
+                                "input (missing datasets folder, manifest or file, unknown family), 3 a run crashed.")
+    rep.add_argument("-o", "--output", default="reports/dissertation", help="book folder (default: %(default)s)")
+    rep.add_argument("--datasets", default="datasets", help="folder with the logs and manifest.json (default: %(default)s)")
+    rep.add_argument("--workers", type=int, default=2, help="parallel run processes (default: %(default)s)")
+    rep.add_argument("--family", action="append", metavar="ID",
+                     help="build only this family (repeatable), e.g. --family 3-4 --family III-energy-band")
+    rep.add_argument("--progress", action="store_true", help="one line per finished run/page on stderr")
+    rep.set_defaults(func=_cmd_reproduce)
     return parser
 
 

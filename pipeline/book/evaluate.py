@@ -318,7 +318,8 @@ def threshold_text(claim: Claim, m: Measurement | None = None) -> str:
         return f"{op} {format_value(claim, claim.limit)}"
     if claim.rule == "band":
         lo, hi = (_convert(v, claim.unit, claim.display) for v in (claim.low, claim.high))  # type: ignore[arg-type]
-        return f"[{_fmt(lo, True)}, {_fmt(hi, True)}]{u}"
+        signed = lo < 0.0  # an error band reads "-0.9, +0.4"; a range of positive values "4, 6"
+        return f"[{_fmt(lo, signed)}, {_fmt(hi, signed)}]{u}"
     if claim.rule == "near":
         return f"{format_value(claim, claim.target)} +/- {claim.relative_tolerance * 100:g} %"  # type: ignore[operator]
     if claim.rule == "below_other":

@@ -47,7 +47,7 @@ code{font-size:.92em}
 
 _BASE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><meta name="viewport" content="width=device-width, initial-scale=1">
-<title>{{ title }}</title><style>{{ css }}</style></head>
+<title>{{ title }}</title><style>{{ css|safe }}</style></head>
 <body>{% block body %}{% endblock %}</body></html>
 """
 
