@@ -488,9 +488,12 @@ def _trend_png(experiment: str, series: Mapping[str, list[Mapping[str, Any] | No
     return base64.b64encode(buffer.getvalue()).decode("ascii")
 
 
-def _trends_section(nights: Sequence[Mapping[str, Any]], found: list[Regression]) -> str:
+def _trends_section(nights: Sequence[Mapping[str, Any]], found: list[Regression], with_history: bool) -> str:
     if len(nights) < 2:
-        return ""
+        if not with_history:
+            return ""
+        return ("<h2>Trends</h2>\n<p>The history has no earlier night yet: trends, regressions and the "
+                "night-to-night comparison start with the second night.</p>\n")
     shown = list(nights[-TREND_NIGHTS:])
     regressed = {(item.key, item.name) for item in found if item.kind == "metric"}
     lines = ["<h2>Trends</h2>",
@@ -539,7 +542,7 @@ def write_index(outdir: Path, batch_summary: Mapping[str, Any], history: Sequenc
         _logs_section(outdir, logs, found_by_key, len(nights) >= 2),
         _pairs_section(logs),
         _nights_section(nights, found_by_key),
-        _trends_section(nights, found),
+        _trends_section(nights, found, history is not None),
     ])
     page = (
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"

@@ -234,8 +234,8 @@ def test_history_of_one_night_has_no_trends(tmp_path):
     out = _outdir(tmp_path, logs)
     # the runner may have saved tonight already: it is not compared with itself
     text, page = _parse(write_index(out, tonight, [tonight]))
-    assert "Trends" not in text and "regressions" not in page.tables and "nights" not in page.tables
-    assert not page.images
+    assert "regressions" not in page.tables and "nights" not in page.tables and not page.images
+    assert "start with the second night" in text
 
 
 def test_deterministic(tmp_path):
@@ -255,3 +255,40 @@ def test_regression_threshold_option(tmp_path, threshold, flagged):
     out = _outdir(tmp_path, tonight["logs"])
     _text, page = _parse(write_index(out, tonight, nights, regression_threshold=threshold))
     assert bool(page.tables.get("regressions")) is flagged
+
+
+def test_real_small_batch_index_junit_history(tmp_path):
+    """Two nights of a real batch (runner + run_log, no per-log reports): index, JUnit and history agree."""
+    import shutil
+    import xml.etree.ElementTree as ET
+
+    from pipeline.batch import BatchOptions, run_batch
+
+    datasets = Path(__file__).resolve().parents[2] / "datasets"
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    shutil.copyfile(datasets / "ch2_vessel_open_1s.mcap", inputs / "ch2_vessel_open_1s.mcap")  # fails a criterion
+    (inputs / "empty.mcap").write_bytes(b"")
+    out, history = tmp_path / "out", tmp_path / "history"
+    options = BatchOptions(workers=1, history=history, report=False, progress="none")
+    run_batch([inputs], out, options)
+    run_batch([inputs], out, options)  # the next night: every log reused, one more history file
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(list(history.glob("*.json"))) == 2
+
+    text, page = _parse(out / "index.html")
+    assert len(page.tables["logs"]) == len(summary["logs"]) == 2
+    assert [row[5] for row in page.tables["logs"]] == ["error", "failed"]
+    files = [h for h in page.hrefs if not h.startswith("#")]
+    assert "runs/ch2_vessel_open_1s_mcap/summary.json" in files and all((out / h).is_file() for h in files)
+    assert "http://" not in text and "https://" not in text and page.scripts == 1
+    assert "regressions" not in page.tables and "Regressions since the previous night" in text  # "None."
+    assert len(page.tables["nights"]) == 2
+    assert len(page.images) == 1  # one trend per experiment with metrics (the empty log has none)
+
+    root = ET.parse(out / "junit.xml").getroot()
+    criteria = [c for log in summary["logs"] for c in log["criteria"]]
+    assert int(root.get("tests")) == len(summary["logs"]) + len(criteria)
+    assert int(root.get("failures")) == sum(c["passed"] is False for c in criteria) >= 1
+    assert int(root.get("errors")) == summary["counts"]["error"] == 1
+    assert int(root.get("skipped")) == sum(c["passed"] is None for c in criteria)
