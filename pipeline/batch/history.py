@@ -27,7 +27,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import re
 import secrets
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -149,9 +148,6 @@ class Regression:
 
 
 # ---------------------------------------------------------------- saving / loading
-
-_UNSAFE = re.compile(r"[^0-9A-Za-z_.-]+")
-
 
 def night_label(batch_summary: Mapping[str, Any]) -> str:
     """File stem for a night: its ``finished`` UTC timestamp, file-name safe.

@@ -240,8 +240,8 @@ def _regression_cells(item: Regression) -> tuple[str, str, str]:
 def _regressions_section(found: list[Regression], nights: int, threshold: float) -> str:
     if nights < 2:
         return ""
-    lines = [f"<h2>Regressions since the previous night</h2>",
-             f"<p>Key metrics worse by more than {threshold:.0%} (and an absolute floor per metric), "
+    lines = ["<h2>Regressions since the previous night</h2>",
+             f"<p>Key metrics worse by more than {threshold:.1%} (and an absolute floor per metric), "
              "criteria that passed and now fail, logs that now fail or could not be processed.</p>"]
     if not found:
         lines.append("<p>None.</p>")
@@ -372,7 +372,7 @@ def _nights_section(nights: Sequence[Mapping[str, Any]], found_by_key: Mapping[s
         return ""
     tonight, previous = nights[-1], nights[-2]
     matched = match_previous(tonight, previous)
-    lines = [f"<h2>Tonight vs last night</h2>",
+    lines = ["<h2>Tonight vs last night</h2>",
              f"<p>Last night: batch finished {_e(previous.get('finished'))}; each cell: last night \u2192 "
              "tonight (\u0394 = tonight \u2212 last night, relative to last night); "
              '<span class="flag">\u25bc</span> = regression.</p>']
