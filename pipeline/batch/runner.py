@@ -213,7 +213,7 @@ def out_of_memory(exc: BaseException) -> bool:
 
     Under ``RLIMIT_AS`` a failed allocation surfaces as MemoryError (numpy, Python), OSError
     ENOMEM (mmap, thread stacks), ImportError "failed to map segment" (a lazily loaded extension)
-    or RuntimeError "can't start new thread".
+    or RuntimeError "can't start new thread", or any exception quoting C++ ``std::bad_alloc``.
     """
     import errno
 
@@ -224,7 +224,8 @@ def out_of_memory(exc: BaseException) -> bool:
         text = str(e).lower()
         if (isinstance(e, MemoryError) or (isinstance(e, OSError) and e.errno == errno.ENOMEM)
                 or (isinstance(e, ImportError) and ("failed to map segment" in text or "cannot allocate" in text))
-                or (isinstance(e, RuntimeError) and "can't start new thread" in text)):
+                or (isinstance(e, RuntimeError) and "can't start new thread" in text)
+                or "bad_alloc" in text):  # C++ extensions (CoolProp) re-raise std::bad_alloc as text
             return True
         e = e.__cause__ or e.__context__
     return False
@@ -426,6 +427,22 @@ class _LocalPool:
         self.memory_limit = memory_limit
         self.ctx = _context()
 
+    def _death(self, w: _Worker) -> str:
+        """Why a worker died, as far as the parent can tell."""
+        import signal
+
+        w.proc.join(1)
+        code = w.proc.exitcode
+        how = f"exit code {code}"
+        if code is not None and code < 0:
+            try:
+                how = f"killed by {signal.Signals(-code).name}"
+            except ValueError:
+                pass
+        hint = (f"; with the memory limit of {self.memory_limit / 2**20:.0f} MiB per worker this is most likely "
+                f"out of memory (a C/C++ allocation failing aborts the process)" if self.memory_limit else "")
+        return f"worker process died while processing the log ({how}){hint}"
+
     def run(self, tasks: Sequence[LogTask], on_done: Callable[[int, dict[str, Any]], None]) -> None:
         from multiprocessing.connection import wait
 
@@ -462,10 +479,8 @@ class _LocalPool:
                         dead = dead or not w.proc.is_alive()
                     if dead:
                         if w.index is not None:
-                            code = w.proc.exitcode
-                            on_done(w.index, _error_record(tasks[w.index], WorkerDiedError(
-                                f"worker process died while processing the log (exit code {code})"),
-                                time.monotonic() - (w.started or time.monotonic())))
+                            on_done(w.index, _error_record(tasks[w.index], WorkerDiedError(self._death(w)),
+                                                           time.monotonic() - (w.started or time.monotonic())))
                         elif not w.ready and not w.retired:
                             startup_deaths += 1
                             if startup_deaths > _MAX_STARTUP_DEATHS:
