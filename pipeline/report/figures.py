@@ -116,28 +116,36 @@ def envelope(t: np.ndarray, y: np.ndarray, max_points: int = 2000) -> tuple[np.n
         return t, y
     nbins = max_points // 2
     size = -(-n // nbins)            # samples per bin (ceil): the last bin may be short
-    rows = -(-n // size)
-    pad = rows * size - n
-    idx = np.arange(rows * size).reshape(rows, size)
-    real = idx < n
-    yp = np.concatenate([y, np.full(pad, np.nan)]).reshape(rows, size)
-    nan = np.isnan(yp) & real
-    finite = ~np.isnan(yp)           # padding is NaN, so never "finite"
-    i_min = np.where(finite, yp, np.inf).argmin(axis=1)
-    i_max = np.where(finite, yp, -np.inf).argmax(axis=1)
-    any_finite = finite.any(axis=1)
-    any_nan = nan.any(axis=1)
-    i_nan = nan.argmax(axis=1)
-    base = idx[:, 0]
-    # three candidate samples per bin (min, max, first NaN); -1 marks "not kept"
-    cand = np.stack([np.where(any_finite, i_min, -1),
-                     np.where(any_finite & (i_max != i_min), i_max, -1),
-                     np.where(any_nan, i_nan, -1)], axis=1)
-    cand = np.where(cand >= 0, cand + base[:, None], -1)
-    cand.sort(axis=1)                # time order inside each bin; rows are already in time order
-    keep = cand.ravel()
-    keep = keep[keep >= 0]
+    full = (n // size) * size
+    # whole bins as a (rows, size) view (no copy), the short last bin on its own
+    picks = [_bin_picks(y[:full].reshape(-1, size), 0)]
+    if full < n:
+        picks.append(_bin_picks(y[full:].reshape(1, -1), full))
+    keep = np.concatenate(picks)
     return t[keep], y[keep]
+
+
+def _bin_picks(block: np.ndarray, offset: int) -> np.ndarray:
+    """Indices (into the whole trace) kept from each row of ``block``: min, max, first NaN, in time order."""
+    rows, size = block.shape
+    base = offset + np.arange(rows) * size
+    nan = np.isnan(block)
+    if not nan.any():                # the common case: no masking copies
+        i_min, i_max = block.argmin(axis=1), block.argmax(axis=1)
+        cand = np.stack([i_min, np.where(i_max != i_min, i_max, -1)], axis=1)
+    else:
+        i_min = np.where(nan, np.inf, block).argmin(axis=1)
+        i_max = np.where(nan, -np.inf, block).argmax(axis=1)
+        any_finite = ~nan.all(axis=1)
+        any_nan = nan.any(axis=1)
+        # three candidates per bin (min, max, first NaN); -1 marks "not kept"
+        cand = np.stack([np.where(any_finite, i_min, -1),
+                         np.where(any_finite & (i_max != i_min), i_max, -1),
+                         np.where(any_nan, nan.argmax(axis=1), -1)], axis=1)
+    cand = np.where(cand >= 0, cand + base[:, None], -1)
+    cand.sort(axis=1)                # time order inside each bin; the bins are already in time order
+    keep = cand.ravel()
+    return keep[keep >= 0]
 
 
 def load_derived(run_dir: Path) -> pd.DataFrame:
@@ -204,8 +212,8 @@ def _new_figure(rows: int, cols: int = 1, *, size: tuple[float, float] = _WIDE, 
     fig.subplots_adjust(left=0.08, right=0.98, top=0.88, bottom=0.1, hspace=0.12, wspace=0.18)
     for ax in axes.ravel():
         # few ticks: creating and drawing tick artists is most of the render time of these figures
-        ax.xaxis.set_major_locator(MaxNLocator(7))
-        ax.yaxis.set_major_locator(MaxNLocator(5))
+        ax.xaxis.set_major_locator(MaxNLocator(6))
+        ax.yaxis.set_major_locator(MaxNLocator(4))
         ax.grid(True, lw=0.4, alpha=0.5)
         ax.tick_params(labelsize=8)
     return fig, axes
@@ -226,7 +234,9 @@ class _Trace:
         return self.derived[name].to_numpy(dtype=float)
 
     def plot(self, ax: Any, y_si: np.ndarray, si: str, unit: str, label: str, style: Mapping[str, Any]) -> None:
-        t, y = envelope(self.t, y_si, self.max_points)
+        # at most one min/max pair per pixel column of the axes: more is invisible and only costs drawing time
+        pixels = ax.get_position().width * ax.figure.get_figwidth() * ax.figure.dpi
+        t, y = envelope(self.t, y_si, max(2, min(self.max_points, 2 * math.ceil(pixels))))
         ax.plot(t, y * _factor(si, unit), label=label, **style)
 
 
