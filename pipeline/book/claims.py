@@ -53,6 +53,8 @@ class Claim:
     relative_to: str | None = None
     null_means: str = "not measured"  # or "failed"
     null_detail: str | None = None
+    untested_value: float | None = None   # a value that tests nothing (e.g. 0 s convergence with no initial error)
+    untested_reason: str | None = None
     criterion: str | None = None
     proxy: str | None = None
     tolerance_source: str | None = None
@@ -163,6 +165,9 @@ def _claim(family: str, raw: Mapping[str, Any], where: str) -> Claim:
         unit=unit, display=str(raw.get("display", unit)), rule=rule,
         relative_tolerance=(float(raw["relative_tolerance"]) if "relative_tolerance" in raw else None),
         other=raw.get("other"), relative_to=relative, null_means=null_means, null_detail=raw.get("null_detail"),
+        untested_value=(_quantity(raw["untested_value"], unit, f"{where}.untested_value")
+                        if "untested_value" in raw else None),
+        untested_reason=raw.get("untested_reason"),
         criterion=raw.get("criterion"), proxy=raw.get("proxy"), tolerance_source=raw.get("tolerance_source"),
         **values)
 

@@ -171,6 +171,8 @@ def _measure(claim: Claim, run: str, summary: Mapping[str, Any],
         if claim.null_means == "failed":
             return done(_FAIL, (entry or {}).get("reason") or why)
         return done(_NONE, why)
+    if claim.untested_value is not None and value == claim.untested_value:
+        return done(_NONE, claim.untested_reason or "the value tests nothing on this run")
     limit = claim.limit
     if claim.relative_to:
         scale = _num(resolve(summary, claim.relative_to))

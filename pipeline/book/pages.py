@@ -156,7 +156,7 @@ def claim_chart(result: FamilyResult) -> Any:
 
     claims = result.claims
     heights = [max(1, len(c.measurements)) for c in claims]
-    fig = Figure(figsize=(9.0, 0.55 * len(claims) + 0.26 * sum(heights) + 0.5), dpi=90)
+    fig = Figure(figsize=(9.0, 0.75 * len(claims) + 0.24 * sum(heights) + 0.3), dpi=90, layout="constrained")
     axes = fig.subplots(len(claims), 1, squeeze=False, gridspec_kw={"height_ratios": heights})[:, 0]
     for ax, cr in zip(axes, claims):
         c = cr.claim
@@ -174,6 +174,8 @@ def claim_chart(result: FamilyResult) -> Any:
                 finite += [v for v in span if math.isfinite(v)]
         lo = min(finite) if finite else 0.0
         hi = max(finite) if finite else 1.0
+        if c.rule in ("at_most", "below", "below_other") and lo > 0.0:
+            lo = 0.0  # an upper limit on a positive quantity (time, NRMSE) reads best from zero
         pad = 0.08 * (hi - lo) if hi > lo else (abs(hi) * 0.2 or 1.0)
         xmin, xmax = lo - pad, hi + pad
         for y, (m, span) in enumerate(zip(cr.measurements, spans)):
@@ -202,8 +204,6 @@ def claim_chart(result: FamilyResult) -> Any:
         ax.grid(axis="x", color="#eee")
         ax.set_title(f"{c.id}: {c.text}  [{threshold_text(c)}]"[:150], fontsize=8, loc="left")
         ax.set_xlabel(c.display or "(fraction)", fontsize=7, labelpad=1)
-    fig.subplots_adjust(left=0.3, right=0.98, top=1 - 0.35 / fig.get_figheight(), bottom=0.45 / fig.get_figheight(),
-                        hspace=(1.1 * len(claims)) / max(sum(heights), 1))
     return fig
 
 

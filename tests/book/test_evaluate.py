@@ -114,6 +114,10 @@ def test_rules():
     # limit as a fraction of a summary value: 0.25 <= 0.2 * 2.0
     rel = evaluate_claim(_claim(limit=0.2, relative_to="experiment.settings.set_point"), s)
     assert rel.status == "reproduced" and rel.measurements[0].limit == pytest.approx(0.4)
+    # a value that tests nothing (0 s convergence with no initial error) is not counted as reproduced
+    zero = {"x": _summary("x", v=0.0)}
+    untested = evaluate_claim(_claim(untested_value=0.0, untested_reason="no initial error"), zero)
+    assert untested.status == "not measured" and untested.measurements[0].reason == "no initial error"
 
 
 def test_band_pair_and_reference_choice():
