@@ -288,3 +288,25 @@ def test_load_derived_missing_file(tmp_path):
 
     with pytest.raises(BadInputError, match="derived.parquet"):
         load_derived(tmp_path)
+
+
+def test_ten_minute_log_stays_small(figures_of):
+    """The figures of a 10-minute log (the 8 s servo log tiled to 600 s) stay well inside the 5 MB page budget."""
+    import io
+
+    import pandas as pd
+
+    summary, derived, _, _ = figures_of(SERVO_SENSORS)
+    dt = float(derived["time"].iloc[1] - derived["time"].iloc[0])
+    reps = int(np.ceil(600.0 / (len(derived) * dt)))
+    long = pd.concat([derived] * reps, ignore_index=True)
+    long["time"] = np.arange(len(long)) * dt
+    figs = report_figures(summary, long)
+    total = 0
+    for fig in figs:
+        buf = io.BytesIO()
+        fig.figure.savefig(buf, format="png", metadata={"Software": None})
+        total += buf.tell()
+        assert max(len(line.get_xdata()) for line in _lines(fig)) <= 2000
+    # base64 in the HTML adds a third: 3.5 MB of PNG is ~4.7 MB on the page, tables included
+    assert total < 3.5e6, f"{total / 1e6:.2f} MB of PNG for a 10-minute log"
