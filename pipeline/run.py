@@ -69,7 +69,7 @@ from pipeline.replay.tracking import (DEFAULT_SETTLE, compare_pair, find_partner
                                       tracking_metrics)
 
 #: Version of the summary.json layout (docs/SUMMARY_SCHEMA.md).  Bump the major on a breaking change.
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"
 SUMMARY_NAME = "summary.json"
 PARQUET_NAME = "derived.parquet"
 MCAP_NAME = "derived.mcap"
@@ -198,6 +198,17 @@ def _reservoir(log: Log, settings: dict[str, Any]) -> dict[str, Any] | None:
     e = (p - pd_)[k:][ok[k:]]
     return {"rise_time": float(t[k] - t[0]), "max_deviation": float(np.max(np.abs(e))),
             "rms_deviation": float(np.sqrt(np.mean(e * e))), "mean_deviation": float(np.mean(e))}
+
+
+#: Measured pressure channels whose maximum is the run's ``peak_pressure``.
+PEAK_PRESSURE_CHANNELS = ("pressure_vessel", "pressure_a", "pressure_b")
+
+
+def _peak_pressure(log: Log) -> float | None:
+    """Largest measured chamber/vessel pressure [Pa abs] (Ch. II figures quote peaks); None without transducers."""
+    peaks = [float(np.nanmax(log.channel(c))) for c in PEAK_PRESSURE_CHANNELS
+             if log.has(c) and np.isfinite(log.channel(c)).any()]
+    return max(peaks) if peaks else None
 
 
 def _pair(path: Path, log: Log, tracking: dict[str, Any] | None, settings: dict[str, Any], settle: float,
@@ -703,6 +714,9 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
             metrics["frequency_response"] = frequency_response(
                 cond.time[sel], cond.channel("position_desired")[sel], cond.channel("position")[sel],
                 f_min=settings.get("frequency_start"), f_max=settings.get("frequency_end"))
+    peak = _peak_pressure(cond)
+    if peak is not None:
+        metrics["peak_pressure"] = peak
     reservoir = _reservoir(cond, settings)
     if reservoir is not None:
         metrics["reservoir"] = reservoir
