@@ -13,8 +13,9 @@ seconds (limit: the issue's 6 s per report) and report.html size (limit 5 MB for
 each with its ratio to the baseline.
 
 ``book`` — wall time of :func:`pipeline.book.reproduce` on all shipped datasets with 2 workers (limit
-180 s), with the per-stage split the book result carries, beside the serial cost of the same runs (the
-sum of the per-run seconds the book recorded, divided by the workers: the ideal parallel time).
+180 s), with the per-stage split the book result carries, beside the ideal parallel time of the same
+runs (the per-run seconds the book recorded, summed and divided by the workers, or the longest run if
+that is longer).
 
 ``scale`` < 1 shortens the 10-minute log to ``600 * scale`` s and (``book``) restricts the book to one
 family; limits are judged only at scale 1.  Timings are wall clock on a shared 2-core machine: the load
@@ -103,7 +104,8 @@ def _render_one(log: Path, out: Path) -> dict[str, Any]:
 
 def run_report_benchmark(workdir: str | os.PathLike, scale: float = 1.0,
                          datasets: Sequence[str] | None = None, datasets_dir: str | os.PathLike | None = None,
-                         log_cache: str | os.PathLike | None = None, baseline_repeats: int = 2) -> dict[str, Any]:
+                         log_cache: str | os.PathLike | None = None, baseline_repeats: int = 2,
+                         warmup: bool = True) -> dict[str, Any]:
     """Per-log report render time and size beside an empty notebook's (module docstring); JSON-ready.
 
     Args:
@@ -113,6 +115,7 @@ def run_report_benchmark(workdir: str | os.PathLike, scale: float = 1.0,
         datasets_dir: where they are (default: the repository's datasets/).
         log_cache: folder caching the long log (default: the ``run`` area's folder beside ``workdir``).
         baseline_repeats: empty-notebook renders; the best is the baseline.
+        warmup: one untimed render first (False only to save time in tests).
     """
     from pipeline.report.render import render_notebook
 
@@ -123,7 +126,8 @@ def run_report_benchmark(workdir: str | os.PathLike, scale: float = 1.0,
     long_log, setup = benchmark_log(cache, scale)
     load_before = _load()
     # warm-up (untimed): this process's nbconvert / jinja imports and template compilation
-    render_notebook(_empty_notebook(folder), {}, folder / "warmup.html", title="warm-up")
+    if warmup:
+        render_notebook(_empty_notebook(folder), {}, folder / "warmup.html", title="warm-up")
     baseline_runs = _time_baseline(folder, max(1, int(baseline_repeats)))
     baseline = min(baseline_runs)
     baseline_bytes = (folder / "empty.html").stat().st_size
@@ -203,10 +207,11 @@ def run_book_benchmark(workdir: str | os.PathLike, scale: float = 1.0,
     result = reproduce(folder / "book", source, workers=workers, families=chosen)
     seconds = time.perf_counter() - start
     stages, per_run = _book_stages(result)
-    ideal = sum(per_run) / max(1, workers) if per_run else None
+    # lower bound of the parallel time of these runs: perfect sharing, but no run split across workers
+    ideal = max(sum(per_run) / max(1, workers), max(per_run)) if per_run else None
     judged = chosen is None
     figure = {"name": f"book, {'all families' if judged else ','.join(chosen)}, {workers} workers",
-              "value": seconds, "baseline": ideal, "baseline_name": "sum of run seconds / workers", "unit": "s",
+              "value": seconds, "baseline": ideal, "baseline_name": "ideal parallel runs", "unit": "s",
               "ratio": seconds / ideal if ideal else None, "limit": None,
               "absolute_limit": BOOK_SECONDS_LIMIT if judged else None,
               "ok": bool(seconds < BOOK_SECONDS_LIMIT) if judged else None}

@@ -27,8 +27,8 @@ ROOT = Path(__file__).resolve().parents[2]
 DATASETS = ROOT / "datasets"
 #: A short closed-loop servo run (8 s, pressure sensors: every observer, replay, tracking figures).
 REPORT_DATASET = "pneu_sine_2hz_sensors.mcap"
-#: A small figure family of the book (two 7-12 s Ch. II held-cylinder runs).
-BOOK_FAMILY = "2-8"
+#: A small figure family of the book (one 10 s Ch. II variable-stroke run: another kind of report).
+BOOK_FAMILY = "2-9"
 
 
 # --- fixtures -----------------------------------------------------------------------------------
@@ -177,7 +177,7 @@ def book(tmp_path_factory):
     from pipeline.book import reproduce
 
     out = tmp_path_factory.mktemp("book") / "dissertation"
-    reproduce(out, DATASETS, workers=2, families=[BOOK_FAMILY])
+    reproduce(out, DATASETS, workers=1, families=[BOOK_FAMILY])  # in this process: no pool start-up
     return out
 
 
@@ -210,6 +210,6 @@ def test_book_index_and_family_page_in_browser(browser, book, shots):
     _assert_clean(family, min_figures=1)
     reports = [p for p in family.local_links if p.name == "report.html"]
     assert reports, f"family page {pages[0].name} links to no per-log report: {family.local_links}"
-    # one of the linked per-log reports, of another kind than the servo run above (Ch. II held cylinder)
+    # a linked per-log report, of another kind than the servo run above (Ch. II variable stroke)
     report = _check(browser, reports[0], shots, f"book_report_{reports[0].parent.name}")
     _assert_clean(report, min_figures=1)
