@@ -27,6 +27,7 @@ AREAS: dict[str, tuple[str, str]] = {
     "run": ("pipeline.bench.run", "run_run_benchmark"),
     "report": ("pipeline.bench.report", "run_report_benchmark"),
     "book": ("pipeline.bench.report", "run_book_benchmark"),
+    "batch": ("pipeline.bench.batch", "run_batch_benchmark"),
 }
 
 
