@@ -33,13 +33,18 @@ BOOK_FAMILY = "2-9"
 
 # --- fixtures -----------------------------------------------------------------------------------
 
+def _unavailable(reason: str) -> None:
+    """Skip with ``reason``, or fail when CI requires the browser test (``CI_REQUIRE_BROWSER=1``)."""
+    if os.environ.get("CI_REQUIRE_BROWSER") == "1":
+        pytest.fail(f"{reason} (CI_REQUIRE_BROWSER=1: the browser test must run, not skip)")
+    pytest.skip(reason)
+
+
 @pytest.fixture(scope="module")
 def browser():
     reason = browser_missing()
     if reason:
-        if os.environ.get("CI_REQUIRE_BROWSER") == "1":
-            pytest.fail(f"{reason} (CI_REQUIRE_BROWSER=1: the browser test must run, not skip)")
-        pytest.skip(reason)
+        _unavailable(reason)
     with Browser() as b:
         yield b
 
@@ -153,9 +158,19 @@ def test_too_few_figures_is_caught(browser, hand_made, shots):
     assert check.problems(min_figures=2) == ["expected at least 2 figure(s), found 1"]
 
 
-def test_skip_message_names_the_packages():
-    assert "apt-get install chromium chromium-driver" in INSTALL_HINT
-    assert "/usr/bin/chromium" in INSTALL_HINT
+def test_missing_browser_skips_locally_and_fails_in_ci(monkeypatch, tmp_path):
+    import browser as browser_module
+
+    monkeypatch.setattr(browser_module, "CHROMIUM", tmp_path / "no-chromium")
+    reason = browser_missing()
+    assert reason == INSTALL_HINT
+    assert "apt-get install chromium chromium-driver" in reason and "/usr/bin/chromium" in reason
+    monkeypatch.delenv("CI_REQUIRE_BROWSER", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="chromium-driver"):
+        _unavailable(reason)
+    monkeypatch.setenv("CI_REQUIRE_BROWSER", "1")
+    with pytest.raises(pytest.fail.Exception, match="CI_REQUIRE_BROWSER=1"):
+        _unavailable(reason)
 
 
 # --- the real pages: a per-log report and the figure book ----------------------------------------
