@@ -212,8 +212,10 @@ def _header(summary: Mapping[str, Any]) -> str:
     counts = summary.get("counts") or {}
     status = summary.get("status")
     words = {0: "every log passed", 1: "some criterion failed", 2: "some log could not be processed"}
-    count_text = ", ".join(f"{counts[name]} {name}" for name in ("passed", "failed", "error", "skipped", "total")
-                           if name in counts)
+    # "skipped" = logs whose outputs were reused (also counted under their state).
+    labels = {"skipped": "skipped (outputs reused)"}
+    count_text = ", ".join(f"{counts[name]} {labels.get(name, name)}"
+                           for name in ("passed", "failed", "error", "skipped", "total") if name in counts)
     return (
         f"<h1>Batch of {_e(summary.get('finished') or _DASH)}</h1>\n"
         f"<p>Started {_e(summary.get('started') or _DASH)}, finished {_e(summary.get('finished') or _DASH)}; "
