@@ -559,7 +559,7 @@ class _Progress:
         if mode == "bar":
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, file=sys.stderr, unit="log", dynamic_ncols=True)
+            self.bar = tqdm(total=total, file=sys.stderr, unit="log")
 
     def done(self, record: dict[str, Any]) -> None:
         self.count += 1

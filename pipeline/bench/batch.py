@@ -20,7 +20,9 @@ Memory per worker, two figures:
   user sizing a machine needs.
 
 Both are compared with ``RSS_BOUND`` and the first-tenth vs last-tenth median of the per-log
-peaks shows whether a long-lived worker grows.
+peaks shows whether a long-lived worker grows.  The 1-minute load average before and after
+each phase is recorded: on a shared machine other work competes for the two cores and the
+ratio is only meaningful when the load stayed near the worker count.
 """
 
 from __future__ import annotations
@@ -132,10 +134,12 @@ def _one(folder: Path, out: Path, workers: int) -> dict[str, Any]:
 
     if out.exists():
         shutil.rmtree(out)
+    load_before = os.getloadavg()
     with _TreeSampler() as sampler:
         start = time.perf_counter()
         result = run_batch([folder], out, BatchOptions(workers=workers, force=True, report=True, progress="none"))
         wall = time.perf_counter() - start
+    load_after = os.getloadavg()
     logs = result.summary["logs"]
     peaks = [r["peak_rss_bytes"] for r in logs if r.get("peak_rss_bytes")]
     tenth = max(1, len(peaks) // 10)
@@ -148,6 +152,9 @@ def _one(folder: Path, out: Path, workers: int) -> dict[str, Any]:
         "worker_peak_rss_last_tenth_median": statistics.median(peaks[-tenth:]) if peaks else None,
         "worker_tree_peak_rss_bytes": sampler.peak,
         "log_seconds_median": statistics.median(r["seconds"] for r in logs if r["seconds"] is not None),
+        # the machine may be shared: a load average above the CPU count means other work competed
+        "load_average_1min_before_after": [load_before[0], load_after[0]],
+        "load_average_5min_after": load_after[1],
     }
 
 
@@ -182,7 +189,9 @@ def format_benchmark(result: dict[str, Any]) -> str:
                      f"median log {r['log_seconds_median']:.2f} s); {r['counts']}; peak RSS per worker "
                      f"{mib(r['worker_peak_rss_bytes'])} (process), {mib(r['worker_tree_peak_rss_bytes'])} "
                      f"(with report kernel); per-log peak median first/last tenth "
-                     f"{mib(r['worker_peak_rss_first_tenth_median'])} / {mib(r['worker_peak_rss_last_tenth_median'])}")
+                     f"{mib(r['worker_peak_rss_first_tenth_median'])} / {mib(r['worker_peak_rss_last_tenth_median'])}; "
+                     f"load average (1 min) before/after {r['load_average_1min_before_after'][0]:.1f} / "
+                     f"{r['load_average_1min_before_after'][1]:.1f}")
     lines.append(f"  speed-up 2 vs 1 workers: {result['speedup_2_vs_1']:.2f}x (target >= {result['target_speedup']}x: "
                  f"{'met' if result['meets_target'] else 'NOT met'}); RSS bound {mib(result['rss_bound_bytes'])}: "
                  f"{'within' if result['within_rss_bound'] else 'EXCEEDED or unknown'}")

@@ -84,8 +84,12 @@ def test_mixed_folder_outputs_complete_and_status(mixed):
 def test_incremental_reuse_changed_input_and_force(mixed):
     root, out, first, before = mixed
     # 1. nothing changed: every processed log reused, records equal but for the volatile keys
-    again = run_batch([root], out, BatchOptions(workers=2, report=False, progress="none"))
+    history = root.parent / "history"
+    again = run_batch([root], out, BatchOptions(workers=2, report=False, progress="none", history=history))
     logs = _by_name(again.summary)
+    # the batch-index outputs (pipeline.batch.index / junit / history) are written after the summary
+    assert again.paths["history"].parent == history and again.paths["history"].is_file()
+    assert (out / "index.html").is_file() and (out / "junit.xml").is_file()
     assert all(logs[n]["reused"] for n in GOOD) and not any(logs[n]["reused"] for n in BAD)
     assert again.summary["counts"]["skipped"] == 4
     assert strip_volatile(again.summary["logs"]) == strip_volatile(first.summary["logs"])
@@ -157,3 +161,15 @@ def test_memory_limit_recorded_as_memory_error(tmp_path):
         # worker, which the parent records as WorkerDiedError naming the memory limit
         assert r["state"] == "error" and r["error"]["type"] in ("MemoryError", "WorkerDiedError"), r["error"]
         assert "memory limit of 900 MiB" in r["error"]["message"] or "memory limit 900 MiB" in r["error"]["message"]
+
+
+def test_progress_lines_format(capsys):
+    from pipeline.batch.runner import _Progress
+
+    p = _Progress("lines", 2)  # what a non-terminal (cron, CI) gets with progress="auto"
+    p.done({"name": "a.mcap", "state": "passed", "reused": False, "seconds": 3.14, "error": None})
+    p.done({"name": "b.csv", "state": "error", "reused": False, "seconds": 0.1,
+            "error": {"type": "CsvFormatError", "message": "no time column"}})
+    p.close()
+    assert capsys.readouterr().err.splitlines() == ["[1/2] a.mcap: passed 3.1 s",
+                                                    "[2/2] b.csv: error 0.1 s (no time column)"]
