@@ -25,7 +25,7 @@ import shutil
 import tempfile
 import time
 import traceback
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +38,10 @@ from pipeline.errors import BadInputError, PipelineError
 __all__ = ["BookResult", "RunRecord", "reproduce", "MANIFEST_NAME"]
 
 MANIFEST_NAME = "manifest.json"
+#: run_log options of the book's runs.  The UKF is skipped: it is our baseline, the dissertation claims nothing
+#: about it, and at ~5,000 samples/s it is ~1.7 s of each 10 s servo run (40 % of the book's run time without
+#: reports); ``python -m pipeline run`` still runs it.  Pass ``run_options={}`` to keep it.
+BOOK_RUN_OPTIONS: dict[str, Any] = {"ukf_max_samples": 0}
 #: Progress callback: (stage, done, total, item) with stage "run" or "page".
 Progress = Callable[[str, int, int, str], None]
 
@@ -108,6 +112,7 @@ class _Job:
     outdir: Path
     plots: tuple[str, ...]
     bytes: int
+    options: tuple[tuple[str, Any], ...] = ()
 
 
 def _manifest(datasets_dir: Path) -> dict[str, dict[str, Any]]:
@@ -134,7 +139,7 @@ def _manifest(datasets_dir: Path) -> dict[str, dict[str, Any]]:
 
 
 def _jobs(manifest: dict[str, dict[str, Any]], datasets_dir: Path, runs_dir: Path, experiments: Iterable[str],
-          plots: dict[str, tuple[str, ...]]) -> list[_Job]:
+          plots: dict[str, tuple[str, ...]], options: Mapping[str, Any]) -> list[_Job]:
     jobs = []
     for experiment in experiments:
         files = manifest[experiment]["files"]
@@ -147,7 +152,7 @@ def _jobs(manifest: dict[str, dict[str, Any]], datasets_dir: Path, runs_dir: Pat
                 raise BadInputError(f"{src}: listed in {datasets_dir / MANIFEST_NAME} but missing")
             key = experiment if len(files) == 1 else f"{experiment}_{ext}"
             jobs.append(_Job(key, experiment, ext, src, runs_dir / key, plots.get(experiment, ()),
-                             src.stat().st_size))
+                             src.stat().st_size, tuple(sorted(options.items()))))
     return jobs
 
 
@@ -184,7 +189,7 @@ def _run_job(job: _Job) -> RunRecord:
     start = time.perf_counter()
     common = dict(key=job.key, experiment=job.experiment, format=job.format, source=job.source, outdir=job.outdir)
     try:
-        result = run_log(job.source, job.outdir)
+        result = run_log(job.source, job.outdir, **dict(job.options))
     except PipelineError as exc:
         return RunRecord(**common, status=None, seconds=time.perf_counter() - start, error=str(exc),
                          error_kind="bad input" if exc.exit_code == 2 else "internal")
@@ -259,7 +264,8 @@ def _write_atomically(outdir: Path, files: dict[str, str]) -> dict[str, Path]:
 
 
 def reproduce(outdir: str | os.PathLike, datasets_dir: str | os.PathLike = Path("datasets"), *, workers: int = 2,
-              families: Sequence[str] | None = None, progress: Progress | None = None) -> BookResult:
+              families: Sequence[str] | None = None, progress: Progress | None = None,
+              run_options: Mapping[str, Any] | None = None) -> BookResult:
     """Run the pipeline on the shipped datasets and write the figure book into ``outdir``.
 
     Args:
@@ -269,6 +275,7 @@ def reproduce(outdir: str | os.PathLike, datasets_dir: str | os.PathLike = Path(
         families: family ids to build (e.g. ``["2-5", "3-11"]``); None builds every family and runs every
             dataset of the manifest.
         progress: called as ``progress(stage, done, total, item)`` after each run and page.
+        run_options: extra :func:`pipeline.run.run_log` keywords (default :data:`BOOK_RUN_OPTIONS`: no UKF).
 
     Returns:
         :class:`BookResult` (verdicts, runs with their seconds and errors, stage timings [s]).
@@ -297,7 +304,8 @@ def reproduce(outdir: str | os.PathLike, datasets_dir: str | os.PathLike = Path(
             continue
         for e in fam.datasets:
             plots[e] = tuple(dict.fromkeys(plots.get(e, ()) + fam.plots))
-    jobs = _jobs(manifest, src, out / "runs", experiments, plots)
+    jobs = _jobs(manifest, src, out / "runs", experiments, plots,
+                 BOOK_RUN_OPTIONS if run_options is None else run_options)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
 
