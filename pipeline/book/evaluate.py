@@ -234,20 +234,53 @@ def _verdict(results: Iterable[ClaimResult]) -> str:
     return PARTLY
 
 
+def _excess(claim: Claim, m: Measurement) -> float:
+    """How far a failing run is outside the claim (SI; larger = worse; inf for a missing value)."""
+    v = m.value
+    if v is None:
+        return math.inf
+    if claim.rule in ("at_most", "below"):
+        return float(v) - (m.limit if m.limit is not None else 0.0)  # type: ignore[arg-type]
+    if claim.rule == "band":
+        lo, hi = (v if isinstance(v, tuple) else (v, v))
+        return max(claim.low - lo, hi - claim.high)  # type: ignore[operator]
+    if claim.rule == "near":
+        return abs(float(v) - claim.target) - claim.relative_tolerance * abs(claim.target)  # type: ignore[operator, arg-type]
+    if claim.rule == "below_other":
+        return float(v) - (m.other_value or 0.0)  # type: ignore[arg-type]
+    return 0.0
+
+
+def worst(result: ClaimResult) -> Measurement | None:
+    """The failing run furthest outside the claim (None if none fails)."""
+    failing = result.failing
+    return max(failing, key=lambda m: _excess(result.claim, m)) if failing else None
+
+
 def _sentence(family: Family, results: tuple[ClaimResult, ...], verdict: str) -> str:
     if verdict == REPRODUCED:
         return f"Reproduced: {family.cause_reproduced}."
     if verdict == NOT_MEASURED:
         reasons = sorted({m.reason or "" for r in results for m in r.measurements if m.reason})
         return "Not measured: " + ("; ".join(reasons) or "no run had the data") + "."
-    bad = [r for r in results if r.status in (_FAIL, "partly")]
     parts = []
-    for r in bad:
-        worst = r.failing[0] if r.failing else None
-        parts.append(f"{r.claim.id} {value_text(r.claim, worst)} vs {threshold_text(r.claim, worst)}"
-                     + (f" on {worst.run}" if worst and len(r.measurements) > 1 else ""))
-    head = "Not reproduced" if verdict == NOT_REPRODUCED else (
-        f"Partly: {', '.join(r.claim.id for r in results if r.status == _OK) or 'none'} reproduced; not")
+    for r in results:
+        if r.status not in (_FAIL, "partly"):
+            continue
+        w = worst(r)
+        where = f" on {w.run}" if w is not None and len(r.measurements) > 1 else ""
+        miss = f"{value_text(r.claim, w)} vs {threshold_text(r.claim, w)}{where}"
+        if r.status == "partly":
+            held = sum(m.status == _OK for m in r.measurements)
+            counted = sum(m.status != _NONE for m in r.measurements)
+            parts.append(f"{r.claim.id} holds on {held} of {counted} runs (worst {miss})")
+        else:
+            parts.append(f"{r.claim.id} {miss}")
+    if verdict == NOT_REPRODUCED:
+        head = "Not reproduced"
+    else:
+        held = [r.claim.id for r in results if r.status == _OK]
+        head = f"Partly: {', '.join(held)} reproduced; not" if held else "Partly"
     return f"{head}: {'; '.join(parts)}. Cause: {family.cause_not_reproduced}."
 
 
