@@ -43,6 +43,8 @@ figure{margin:.8em 0}figure img{max-width:100%;height:auto;border:1px solid #eee
 figcaption{font-size:.85em;color:#444}
 .small{font-size:.85em;color:#555}nav{font-size:.9em;margin-bottom:1em}
 code{font-size:.92em}
+table.claims td.run{font-size:.85em;overflow-wrap:anywhere;min-width:11em}
+table.claims td.proxy{min-width:16em}table.claims td.verdict{white-space:nowrap}
 """
 
 _BASE = """<!DOCTYPE html>
@@ -93,12 +95,13 @@ _PAGE = """{% extends "base" %}{% block body %}
 <figcaption>Each row is one run; the shaded span is where the claim holds (display units); markers: the measured
 value (a bar for a min/max error band), green inside, red outside.</figcaption></figure>
 <h2>Sub-claims</h2>
-<table><thead><tr><th>sub-figure</th><th>claim (dissertation)</th><th>how we measure it</th><th>run</th>
-<th>measured</th><th>rule</th><th>criterion (run)</th><th>result</th></tr></thead><tbody>
-{% for row in rows %}<tr><td>{{ row.figures }}</td><td>{{ row.text }}</td><td>{{ row.proxy }}</td>
-<td>{% if row.href %}<a href="{{ row.href }}">{{ row.run }}</a>{% else %}{{ row.run }}{% endif %}</td>
-<td>{{ row.value }}</td><td>{{ row.rule }}</td><td>{{ row.criterion }}</td>
-<td class="{{ row.cls }}">{{ row.status }}{% if row.reason %}<br><span class="small">{{ row.reason }}</span>{% endif %}</td></tr>
+<table class="claims"><thead><tr><th>sub-figure</th><th>claim (dissertation)</th><th>how we measure it</th>
+<th>run</th><th>measured</th><th>rule</th><th>criterion (run)</th><th>result</th></tr></thead><tbody>
+{% for row in rows %}<tr>{% if row.first %}<td rowspan="{{ row.span }}">{{ row.figures }}</td>
+<td rowspan="{{ row.span }}">{{ row.text }}</td><td rowspan="{{ row.span }}" class="small proxy">{{ row.proxy }}</td>{% endif %}
+<td class="run">{% if row.href %}<a href="{{ row.href }}">{{ row.run }}</a>{% else %}{{ row.run }}{% endif %}</td>
+<td>{{ row.value }}{% if row.reason %}<br><span class="small">{{ row.reason }}</span>{% endif %}</td>
+<td>{{ row.rule }}</td><td class="small">{{ row.criterion }}</td><td class="{{ row.cls }} verdict">{{ row.status }}</td></tr>
 {% endfor %}</tbody></table>
 {% if figures %}<h2>Our figures</h2>
 {% for run in figures %}<h3>{{ run.key }} &middot; <a href="{{ run.href }}">run report</a></h3>
@@ -238,11 +241,11 @@ def _family_page(env: Any, r: FamilyResult, records: Mapping[str, RunRecord], ou
     rows = []
     for cr in r.claims:
         c = cr.claim
-        for m in cr.measurements:
+        for i, m in enumerate(cr.measurements):
             rec = records.get(m.run)
-            rows.append(dict(figures=", ".join(c.figures) or "-", text=c.text,
-                             proxy=" ".join(x for x in (c.proxy or "numeric comparison", "Threshold: " +
-                                                        (c.tolerance_source or "the dissertation's")) if x),
+            rows.append(dict(first=i == 0, span=len(cr.measurements), figures=", ".join(c.figures) or "-", text=c.text,
+                             proxy=(c.proxy or "numeric comparison with the claimed number").rstrip(".") +
+                             ". Threshold: " + (c.tolerance_source or "the dissertation's") + ".",
                              run=m.run or m.experiment, href=_run_href(rec, outdir), value=value_text(c, m),
                              rule=threshold_text(c, m), criterion=_criterion_text(m), status=m.status,
                              cls=_STATUS_CLASS.get(m.status, ""), reason=m.reason))
