@@ -259,6 +259,7 @@ def format_benchmark(result: dict[str, Any]) -> str:
             limit = f"limit {fig['absolute_limit']:.3g} s" if fig["absolute_limit"] is not None else ""
         ratio = "" if fig["ratio"] is None else f"  ratio {fig['ratio']:.2f}"
         verdict = "" if fig["ok"] is None else f"  ({limit}: {'ok' if fig['ok'] else 'OVER'})"
-        lines.append(f"  {fig['name']:52s} {text}{ratio}{verdict}")
-    lines.append(f"  load average {result.get('load_average_1min')}, {result.get('cpu_count')} CPUs")
+        lines.append(f"  {fig['name']:58s} {text}{ratio}{verdict}")
+    load = [f"{x:.1f}" for x in result.get("load_average_1min") or [] if x is not None]
+    lines.append(f"  load average (1 min) {' -> '.join(load) or 'n/a'} on {result.get('cpu_count')} CPUs")
     return "\n".join(lines)
