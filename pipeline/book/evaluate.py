@@ -337,6 +337,8 @@ def value_text(claim: Claim, m: Measurement | None) -> str:
         if m.detail is not None:
             return f"none (|H| above -3 dB up to {format_value(claim, m.detail)})"
         return "not measured" if m.status == _NONE else "none"
+    if m.status == _NONE:  # a value that tests nothing (untested_value): shown, but marked as not counted
+        return f"{format_value(claim, m.value)} (not counted)"
     return format_value(claim, m.value)
 
 
