@@ -239,10 +239,13 @@ class Browser:
         deadline = time.monotonic() + self.page_timeout
         self.driver.get("about:blank")
         self._drain_logs()
-        self.driver.get(url)  # returns once the load event has fired
-        self._wait_for_images(deadline)
-        # Scroll through once so anything laid out or loaded lazily is in place, then back.
-        self.driver.execute_script("window.scrollTo(0, document.body.scrollHeight);")
+        self.driver.get(url)  # returns once the load event has fired (lazy images may still be pending)
+        # Scroll through a window at a time so that anything loaded lazily (loading="lazy") is
+        # asked for, then back to the top for the screenshot.
+        height = int(self.driver.execute_script("return document.documentElement.scrollHeight;") or 0)
+        step = max(200, int(self.driver.execute_script("return window.innerHeight;") or 800))
+        for y in range(step, height + step, step):
+            self.driver.execute_script(f"window.scrollTo(0, {y});")
         self._wait_for_images(deadline)
         self.driver.execute_script("window.scrollTo(0, 0);")
         images = [ImageState(kind=i["kind"], src=i["src"], complete=bool(i["complete"]),

@@ -110,6 +110,9 @@ BROKEN = {
                    "network request leaves the page: http://example.invalid/figure.png"),
     "cdn_script": (GOOD_BODY + "<script src='https://cdn.example.invalid/require.min.js'></script>", "t",
                    "network request leaves the page: https://cdn.example.invalid/require.min.js"),
+    "lazy_missing_image": ("<div style='height:5000px'>tall</div>" + GOOD_BODY
+                           + "<img loading='lazy' src='lazy_missing.png' width='10' height='10'>", "t",
+                           "lazy_missing.png"),
     "hidden_image": (GOOD_BODY + f"<img src='{DATA_PNG}' style='display:none'>", "t", "box=0x0"),
     "no_title": (GOOD_BODY, "", "page has no <title>"),
     "broken_link": (GOOD_BODY + "<a href='runs/missing/report.html'>report</a>", "t",
@@ -144,7 +147,8 @@ def test_broken_page_is_caught(browser, hand_made, shots, name):
 
 
 def test_screenshot_is_full_page(browser, tmp_path, shots):
-    tall = _page(tmp_path, "tall", f"<div style='height:3000px'>tall</div><img src='{DATA_PNG}' alt='last'>")
+    # the figure at the bottom is loaded lazily: the check scrolls through the page so that it loads
+    tall = _page(tmp_path, "tall", f"<div style='height:3000px'>tall</div><img loading='lazy' src='{DATA_PNG}'>")
     check = _check(browser, tall, shots, "hand_made_tall")
     _assert_clean(check, min_figures=1)
     png = check.screenshot.read_bytes()
