@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from batch_helpers import FAILING, OTHER, PASSING, checksums, copy, differences
+from batch_helpers import FAILING, PASSING, checksums, copy, differences
 from pipeline.batch import BatchOptions, run_batch
 from pipeline.batch.incremental import FINGERPRINT_NAME
 
@@ -27,7 +27,7 @@ def _complete(run: Path) -> bool:
 
 def test_kill_then_rerun_matches_uninterrupted(tmp_path):
     root = tmp_path / "in"
-    for name in (PASSING, FAILING, OTHER):
+    for name in (PASSING, FAILING):  # workers=1: the kill lands while the second log (and its report) runs
         copy(name, root)
     before = checksums(root)
     reference = tmp_path / "reference"
