@@ -455,7 +455,10 @@ class _LocalPool:
                     if w.ready and w.index is None and pending:
                         w.index = pending.popleft()
                         w.started = time.monotonic()
-                        w.conn.send((w.index, tasks[w.index]))
+                        try:
+                            w.conn.send((w.index, tasks[w.index]))
+                        except OSError:  # died since its "ready": the wait below records the log
+                            pass
                 busy = [w.started + self.timeout - time.monotonic()
                         for w in workers if w.started is not None and self.timeout is not None]
                 wait_s = max(0.0, min(busy)) if busy else None
@@ -498,6 +501,7 @@ class _LocalPool:
                     workers.remove(w)
                     if w.proc.is_alive():
                         w.stop(kill=True)
+                    w.conn.close()
                     if pending and len(workers) < self.n:
                         workers.append(_Worker(self.ctx, self.memory_limit))
                 if pending and not workers:
