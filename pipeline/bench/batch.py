@@ -7,9 +7,11 @@ pneumatic pair, the Ch. II variable stroke) copied round-robin to
 4).  The prefix keeps the sensors/observer partner search from pairing copies, so each log is
 one independent job; the bytes are the shipped ones (no emulation needed).
 
-Timed: :func:`pipeline.batch.run_batch` with reports on and ``force=True`` (nothing reused),
-first with 1 worker, then with 2, each into its own output folder; wall time of the call,
-worker start-up included.  The figure is the ratio (target >= 1.7 on 2 cores).
+Timed: :func:`pipeline.batch.run_batch` with reports on and ``force=True`` (nothing reused)
+with 1 and with 2 workers, each into its own output folder; wall time of the calls, worker
+start-up included.  The logs are split in two halves, run in the order 1 worker, 2, 2, 1
+(ABBA, so that a drift of other load on a shared machine cancels); each worker count
+processes every log once.  The figure is the ratio (target >= 1.7 on 2 cores).
 
 Memory per worker, two figures:
 
@@ -45,8 +47,8 @@ RSS_BOUND = 1.5 * 2**30
 DATASETS = Path(__file__).resolve().parents[2] / "datasets"
 
 
-def benchmark_logs(workdir: str | os.PathLike, scale: float = 1.0) -> Path:
-    """Folder with ``round(FULL_COUNT * scale)`` (>= 4) ten-second logs (module docstring)."""
+def benchmark_logs(workdir: str | os.PathLike, scale: float = 1.0) -> list[Path]:
+    """Two folders holding ``round(FULL_COUNT * scale)`` (>= 4) ten-second logs between them (module docstring)."""
     manifest = json.loads((DATASETS / "manifest.json").read_text())
     sources = [DATASETS / d["files"]["mcap"]["file"] for d in manifest["datasets"]
                if abs(float(d["duration"]) - 10.0) < 1e-9 and "mcap" in d["files"]]
@@ -56,11 +58,13 @@ def benchmark_logs(workdir: str | os.PathLike, scale: float = 1.0) -> Path:
     folder = Path(workdir) / "logs"
     if folder.exists():
         shutil.rmtree(folder)
-    folder.mkdir(parents=True)
+    halves = [folder / "half_0", folder / "half_1"]
+    for half in halves:
+        half.mkdir(parents=True)
     for i in range(count):
         src = sources[i % len(sources)]
-        shutil.copyfile(src, folder / f"night_{i:03d}_{src.stem}.mcap")
-    return folder
+        shutil.copyfile(src, halves[i % 2] / f"night_{i:03d}_{src.stem}.mcap")
+    return halves
 
 
 class _TreeSampler:
@@ -158,19 +162,54 @@ def _one(folder: Path, out: Path, workers: int) -> dict[str, Any]:
     }
 
 
+def _merge(phases: list[dict[str, Any]]) -> dict[str, Any]:
+    """One worker count's figures over its two phases (times summed, peaks maxed)."""
+    def top(key: str) -> Any:
+        vals = [p[key] for p in phases if p[key] is not None]
+        return max(vals) if vals else None
+
+    logs = sum(p["logs"] for p in phases)
+    wall = sum(p["wall_time_s"] for p in phases)
+    counts: dict[str, int] = {}
+    for p in phases:
+        for k, v in p["counts"].items():
+            counts[k] = counts.get(k, 0) + v
+    return {
+        "workers": phases[0]["workers"], "logs": logs, "wall_time_s": wall, "seconds_per_log": wall / logs,
+        "counts": counts, "errors": [e for p in phases for e in p["errors"]][:3],
+        "reports": sum(p["reports"] for p in phases),
+        "worker_peak_rss_bytes": top("worker_peak_rss_bytes"),
+        "worker_peak_rss_first_tenth_median": phases[0]["worker_peak_rss_first_tenth_median"],
+        "worker_peak_rss_last_tenth_median": phases[-1]["worker_peak_rss_last_tenth_median"],
+        "worker_tree_peak_rss_bytes": top("worker_tree_peak_rss_bytes"),
+        "log_seconds_median": statistics.median(p["log_seconds_median"] for p in phases),
+        "load_average_1min_before_after": [phases[0]["load_average_1min_before_after"][0],
+                                           phases[-1]["load_average_1min_before_after"][1]],
+        "phases": phases,
+    }
+
+
 def run_batch_benchmark(workdir: str | os.PathLike, scale: float = 1.0) -> dict[str, Any]:
-    """1 worker vs 2 on the same logs; JSON-able result (module docstring)."""
+    """1 worker vs 2 on the same logs; JSON-able result (module docstring).
+
+    The logs are split in two halves and run in the order 1 worker (half 0), 2 workers
+    (half 0), 2 workers (half 1), 1 worker (half 1): on a shared machine this ABBA order
+    cancels a steady drift of the other load between the phases.
+    """
     work = Path(workdir)
     t0 = time.perf_counter()
-    folder = benchmark_logs(work, scale)
+    halves = benchmark_logs(work, scale)
     setup = time.perf_counter() - t0
-    one = _one(folder, work / "out_1", 1)
-    two = _one(folder, work / "out_2", 2)
+    order = [(1, 0), (2, 0), (2, 1), (1, 1)]
+    done = {(w, h): _one(halves[h], work / f"out_{w}w_{h}", w) for w, h in order}
+    one = _merge([done[(1, 0)], done[(1, 1)]])
+    two = _merge([done[(2, 0)], done[(2, 1)]])
     ratio = one["wall_time_s"] / two["wall_time_s"]
     peaks = [x for x in (one["worker_tree_peak_rss_bytes"], two["worker_tree_peak_rss_bytes"],
                          one["worker_peak_rss_bytes"], two["worker_peak_rss_bytes"]) if x is not None]
     return {
         "logs": one["logs"], "log_duration_s": 10.0, "cpu_count": os.cpu_count(), "setup_s": setup,
+        "order": [f"{w} worker(s) on half {h}" for w, h in order],
         "one_worker": one, "two_workers": two, "speedup_2_vs_1": ratio, "target_speedup": TARGET_RATIO,
         "meets_target": ratio >= TARGET_RATIO,
         "rss_bound_bytes": RSS_BOUND, "within_rss_bound": bool(peaks) and max(peaks) <= RSS_BOUND,
