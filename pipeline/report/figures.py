@@ -30,6 +30,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from pipeline.report.tables import lookup
+
 __all__ = [
     "DERIVED_NAME",
     "OBSERVER_CHANNELS",
@@ -195,14 +197,6 @@ def _unit_label(unit: str) -> str:
     return {"m/s**2": "m/s²", "%": "%"}.get(unit, unit)
 
 
-def _get(tree: Any, *path: str) -> Any:
-    for key in path:
-        if not isinstance(tree, Mapping) or key not in tree:
-            return None
-        tree = tree[key]
-    return tree
-
-
 def _new_figure(rows: int, cols: int = 1, *, size: tuple[float, float] = _WIDE, sharex: bool | str = True,
                 heights: Sequence[float] | None = None) -> tuple[Figure, np.ndarray]:
     fig = Figure(figsize=size, dpi=_DPI)
@@ -269,7 +263,7 @@ def _valve_spans(ax: Any, tr: _Trace, name: str, color: str, label: str) -> bool
 
 def _observer_figure(summary: Mapping[str, Any], tr: _Trace, name: str) -> ReportFigure | None:
     """Observed vs measured (and truth) pressure of both chambers, error below, convergence marked."""
-    audits = _get(summary, "metrics", "observers", name) or {}
+    audits = lookup(summary, "metrics", "observers", name) or {}
     prefix = OBSERVER_CHANNELS.get(name)
     if prefix is None or not any(tr.has(prefix + ch) for ch in "ab"):
         return None
@@ -294,7 +288,7 @@ def _observer_figure(summary: Mapping[str, Any], tr: _Trace, name: str) -> Repor
             ref_values = tr.values(meas_name if ref == "measured" else truth_name)
             tr.plot(ax_e, est - ref_values, "Pa", _DP, f"estimate - {ref}", _ESTIMATE)
             ax_e.axhline(0.0, color="0.4", lw=0.5)
-            audit = _get(audits, ch, ref) or {}
+            audit = lookup(audits, ch, ref) or {}
             band = audit.get("absolute_band")
             if band is not None:
                 for sign in (-1, 1):
@@ -332,7 +326,7 @@ def _observer_figure(summary: Mapping[str, Any], tr: _Trace, name: str) -> Repor
 def _position_figure(summary: Mapping[str, Any], tr: _Trace) -> ReportFigure | None:
     if not tr.has("position"):
         return None
-    tracking = _get(summary, "metrics", "tracking") or {}
+    tracking = lookup(summary, "metrics", "tracking") or {}
     has_desired = tr.has("position_desired")
     fig, axes = _new_figure(2 if has_desired else 1, heights=(2.0, 1.0) if has_desired else None)
     ax = axes[0, 0]
@@ -375,7 +369,7 @@ def _position_figure(summary: Mapping[str, Any], tr: _Trace) -> ReportFigure | N
 def _reservoir_figure(summary: Mapping[str, Any], tr: _Trace) -> ReportFigure | None:
     if not tr.has("pressure_reservoir"):
         return None
-    res = _get(summary, "metrics", "reservoir") or {}
+    res = lookup(summary, "metrics", "reservoir") or {}
     fig, axes = _new_figure(1, size=(9.0, 3.4))
     ax = axes[0, 0]
     if tr.has("pressure_reservoir_desired"):
@@ -408,7 +402,7 @@ def _replay_figure(summary: Mapping[str, Any], tr: _Trace, *, valves: bool) -> R
     channels = [c for c in tr.derived.columns if c.startswith("replay/")]
     if not channels:
         return None
-    replay = _get(summary, "metrics", "replay") or {}
+    replay = lookup(summary, "metrics", "replay") or {}
     fig, axes = _new_figure(len(channels), size=(9.0, 1.2 + 2.3 * len(channels)))
     notes = []
     for ax, name in zip(axes[:, 0], channels):
@@ -456,7 +450,7 @@ def _derivatives_figure(summary: Mapping[str, Any], tr: _Trace) -> ReportFigure 
         ax.set_ylabel(f"{q} [{_unit_label(unit)}]", fontsize=8)
         _legend(ax)
     _time_label(axes[-1, 0])
-    sources = _get(summary, "metrics", "observer_inputs", "sources") or {}
+    sources = lookup(summary, "metrics", "observer_inputs", "sources") or {}
     title = "Velocity and acceleration: reconstructed vs logged"
     fig.suptitle(title, fontsize=10)
     caption = ("Velocity and acceleration reconstructed from the position by the condition stage, against the "
@@ -466,7 +460,7 @@ def _derivatives_figure(summary: Mapping[str, Any], tr: _Trace) -> ReportFigure 
 
 
 def _bode_figure(summary: Mapping[str, Any]) -> ReportFigure | None:
-    fr = _get(summary, "metrics", "frequency_response") or {}
+    fr = lookup(summary, "metrics", "frequency_response") or {}
     f = np.asarray(fr.get("frequency") or [], dtype=float)
     mag = np.asarray(fr.get("magnitude") or [], dtype=float)
     if f.size == 0 or mag.size != f.size:
@@ -505,7 +499,7 @@ def _bode_figure(summary: Mapping[str, Any]) -> ReportFigure | None:
 
 
 def _water_figure(summary: Mapping[str, Any]) -> ReportFigure | None:
-    wc = _get(summary, "metrics", "replay", "water_calibration") or {}
+    wc = lookup(summary, "metrics", "replay", "water_calibration") or {}
     openings = wc.get("openings") or []
     if not openings:
         return None
@@ -569,7 +563,7 @@ def _signals_figure(summary: Mapping[str, Any], tr: _Trace) -> ReportFigure | No
 
 def _observer_names(summary: Mapping[str, Any], tr: _Trace) -> list[str]:
     """Observers that ran (summary order energy, force_error, ukf, onboard), else those with channels."""
-    ran = _get(summary, "metrics", "observers")
+    ran = lookup(summary, "metrics", "observers")
     names = list(ran) if isinstance(ran, Mapping) else []
     names += [n for n, p in OBSERVER_CHANNELS.items() if n not in names and (tr.has(p + "a") or tr.has(p + "b"))]
     order = list(OBSERVER_CHANNELS)
@@ -593,7 +587,7 @@ def report_figures(summary: Mapping[str, Any], derived: pd.DataFrame, *,
         derived: :func:`load_derived` of the run folder.
         max_points: display budget per trace (:func:`envelope`).
     """
-    kind = _get(summary, "experiment", "kind")
+    kind = lookup(summary, "experiment", "kind")
     tr = _Trace(derived, max_points)
     builders: list[Callable[[], ReportFigure | None]]
     observers = [lambda n=n: _observer_figure(summary, tr, n) for n in _observer_names(summary, tr)]

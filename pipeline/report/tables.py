@@ -21,6 +21,7 @@ __all__ = [
     "display_value",
     "header_table",
     "key_metrics",
+    "lookup",
     "metrics_table",
     "parameters_table",
 ]
@@ -70,7 +71,7 @@ def _num(value: Any) -> float | None:
     return f if math.isfinite(f) else None
 
 
-def _get(tree: Any, *path: str) -> Any:
+def lookup(tree: Any, *path: str) -> Any:
     """``tree[path[0]][path[1]]...`` or None where any level is missing."""
     for key in path:
         if not isinstance(tree, Mapping) or key not in tree:
@@ -82,7 +83,7 @@ def _get(tree: Any, *path: str) -> Any:
 def _observer_reference(observer: Mapping[str, Any]) -> str | None:
     """``measured`` when both chambers have it, else ``truth`` when both have it, else None."""
     for ref in ("measured", "truth"):
-        if all(isinstance(_get(observer, ch, ref), Mapping) for ch in ("a", "b")):
+        if all(isinstance(lookup(observer, ch, ref), Mapping) for ch in ("a", "b")):
             return ref
     return None
 
@@ -116,24 +117,24 @@ def key_metrics(summary: Mapping[str, Any]) -> dict[str, float | None]:
     out["tracking_rms"] = _num(tracking.get("rms_error"))
     out["tracking_max"] = _num(tracking.get("max_error"))
 
-    observer = _get(metrics, "observers", _KEY_OBSERVER)
+    observer = lookup(metrics, "observers", _KEY_OBSERVER)
     if isinstance(observer, Mapping):
         ref = _observer_reference(observer)
         if ref is not None:
             audits = [observer[ch][ref] for ch in ("a", "b")]
-            out["observer_max_error"] = _max_or_none([_num(_get(a, "after_convergence", "max_abs"))
+            out["observer_max_error"] = _max_or_none([_num(lookup(a, "after_convergence", "max_abs"))
                                                       for a in audits])
-            out["observer_rms_error"] = _max_or_none([_num(_get(a, "after_convergence", "rms"))
+            out["observer_rms_error"] = _max_or_none([_num(lookup(a, "after_convergence", "rms"))
                                                       for a in audits])
             out["convergence_time_a"] = _num(audits[0].get("convergence_time_absolute"))
             out["convergence_time_b"] = _num(audits[1].get("convergence_time_absolute"))
 
     replay = metrics.get("replay") or {}
-    out["replay_nrmse"] = _max_or_none([_num(_get(v, "measured", "nrmse"))
+    out["replay_nrmse"] = _max_or_none([_num(lookup(v, "measured", "nrmse"))
                                         for k, v in replay.items() if k.startswith("replay/")])
-    out["reservoir_max_deviation"] = _num(_get(metrics, "reservoir", "max_deviation"))
-    out["bandwidth"] = _num(_get(metrics, "frequency_response", "bandwidth"))
-    out["cd_fit"] = _num(_get(replay, "water_calibration", "cd_fit"))
+    out["reservoir_max_deviation"] = _num(lookup(metrics, "reservoir", "max_deviation"))
+    out["bandwidth"] = _num(lookup(metrics, "frequency_response", "bandwidth"))
+    out["cd_fit"] = _num(lookup(replay, "water_calibration", "cd_fit"))
     out["peak_pressure"] = _num(metrics.get("peak_pressure"))
     return out
 
