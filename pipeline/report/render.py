@@ -111,6 +111,28 @@ def export_html(nb: Any, *, title: str | None = None) -> str:
     return body
 
 
+#: Name of the kernel spec that :func:`_own_kernel_specs` writes.
+KERNEL_NAME = "pipeline-python"
+
+
+def _own_kernel_specs(folder: Path) -> Any:
+    """A kernel-spec manager that knows one kernel: this very interpreter.
+
+    Not the ``python3`` spec found on the Jupyter path: a lab machine often has a user-level
+    ``python3`` (or conda) kernel spec pointing at another interpreter without our packages.
+    """
+    import sys
+
+    from jupyter_client.kernelspec import KernelSpecManager
+
+    spec_dir = folder / "kernels" / KERNEL_NAME
+    spec_dir.mkdir(parents=True)
+    (spec_dir / "kernel.json").write_text(json.dumps({
+        "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
+        "display_name": "pipeline report kernel", "language": "python"}), encoding="utf-8")
+    return KernelSpecManager(kernel_dirs=[str(folder / "kernels")], ensure_native_kernel=False)
+
+
 def render_notebook(template: Path, parameters: Mapping[str, Any], output_html: Path, *, timeout: float = 120,
                     title: str | None = None, cwd: Path | None = None) -> Path:
     """Execute ``template`` with ``parameters`` in a fresh kernel and write it as HTML to ``output_html``.
@@ -152,7 +174,8 @@ def render_notebook(template: Path, parameters: Mapping[str, Any], output_html: 
     # IPC sockets in a private folder: no TCP port (and no "running over TCP without encryption" warning),
     # nothing another user can connect to
     sockets = tempfile.mkdtemp(prefix="pipeline-kernel-")
-    km = KernelManager(kernel_name="python3", transport="ipc", ip=os.path.join(sockets, "kernel"))
+    km = KernelManager(kernel_name=KERNEL_NAME, kernel_spec_manager=_own_kernel_specs(Path(sockets)),
+                       transport="ipc", ip=os.path.join(sockets, "kernel"))
     client = NotebookClient(nb, km=km, timeout=timeout, record_timing=False,
                             resources={"metadata": {"path": str(workdir)}}, startup_timeout=60)
     try:

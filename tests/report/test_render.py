@@ -106,3 +106,19 @@ def test_injection_after_parameters_cell():
 def test_shipped_templates_exist():
     assert (notebooks_dir() / "run_report.ipynb").is_file()
     assert (notebooks_dir() / "templates" / OFFLINE_TEMPLATE / "index.html.j2").is_file()
+
+
+def test_kernel_is_this_interpreter_not_a_foreign_python3_spec(tmp_path, monkeypatch):
+    """A user-level `python3` kernel spec pointing elsewhere (conda, system python) must not be used."""
+    import json
+    import sys
+
+    foreign = tmp_path / "jupyter" / "kernels" / "python3"
+    foreign.mkdir(parents=True)
+    (foreign / "kernel.json").write_text(json.dumps({"argv": ["/bin/false", "{connection_file}"],
+                                                     "display_name": "foreign", "language": "python"}))
+    monkeypatch.setenv("JUPYTER_DATA_DIR", str(tmp_path / "jupyter"))
+    monkeypatch.setenv("JUPYTER_PATH", str(tmp_path / "jupyter"))
+    tpl = _notebook(tmp_path / "t.ipynb", new_code_cell("import sys\nprint('EXE=' + sys.executable)"))
+    page = render_notebook(tpl, {}, tmp_path / "t.html").read_text(encoding="utf-8")
+    assert f"EXE={sys.executable}" in page
