@@ -50,28 +50,38 @@ PCI-6031E (14 effective bits over the span).  Potentiometer (Midori LP-150F)
 
 from __future__ import annotations
 
-import dataclasses
 import json
-import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
+from numba import njit
 
 from pipeline import __version__
 from pipeline.control.reservoir import PredictiveReservoirController
-from pipeline.control.smc import ChemofluidicSlidingModeController, SlidingModeGains, sine_reference, square_reference
+from pipeline.control.smc import (
+    ChemofluidicSlidingModeController,
+    SlidingModeGains,
+    sine_reference,
+    square_reference,
+)
 from pipeline.control.spool import SpoolPositionController
 from pipeline.emulate import chemofluidic_plant as plant
+from pipeline.emulate.effects import CatalystTruthEffects
 from pipeline.emulate.experiment import Experiment
-from pipeline.emulate.sensors import PositionSensor, PressureSensor, analog_differentiator, quantise
-from numba import njit
-
+from pipeline.emulate.sensors import (
+    PositionSensor,
+    PressureSensor,
+    analog_differentiator,
+)
 from pipeline.errors import ParameterError, SimulationError
 from pipeline.log import CHANNELS, Log
-from pipeline.observe.energy import chemofluidic_observer_constants, energy_step_chemofluidic
+from pipeline.observe.energy import (
+    chemofluidic_observer_constants,
+    energy_step_chemofluidic,
+)
 from pipeline.physics.params import ChemofluidicRig, load_rig
 from pipeline.physics.valve import NOMINAL_SPOOL, area_to_spool, spool_to_area
 
@@ -110,28 +120,13 @@ SPOOL_SENSOR_LSB = 4e-3 / 2**16
 
 
 @dataclass(frozen=True)
-class ChemofluidicTruthEffects:
+class ChemofluidicTruthEffects(CatalystTruthEffects):
     """Unmodelled effects of the Ch. IV rig; every field is a size, 0 switches its effect off.
 
     Defaults (all ON) are the emulator's physical estimates; ``none()`` is the
     nominal Ch. IV model (what the observer, SMC and predictor assume).
     """
 
-    #: Catalyst-bed heat capacity C_b [J/K] (reaction zone of the 5 cm x 1 cm Shell 405 pack).  The bed
-    #: temperature replaces the fixed 350 K of eq. (5). 0: fixed catalyst temperature.
-    catalyst_bed_heat_capacity: float = 2.5
-    #: Bed-to-ambient conductance G_b [W/K] (C_b/G_b = 25 s).
-    catalyst_bed_conductance: float = 0.1
-    #: Bed temperature at the start of a run [K] (warm, below the model's 350 K: tau 46 ms against 9 ms).
-    catalyst_bed_initial_temperature: float = 335.0
-    #: Run-to-run scatter of that temperature (normal, RMS) [K].
-    catalyst_bed_temperature_scatter: float = 5.0
-    #: Loss of catalyst effective area at the start of a run, uniform in [min, max] (seeded by the run).
-    #: 0 (max): nominal A_cat.
-    catalyst_area_loss_max: float = 0.08
-    catalyst_area_loss_min: float = 0.03
-    #: Further loss of A_cat during the run, per minute. 0: none.
-    catalyst_area_drift_per_minute: float = 0.01
     #: Reservoir wall heat capacity [J/K] (75 cm3 steel, ~0.2 kg): dynamic wall instead of eq. (44). 0: eq. (44).
     reservoir_wall_heat_capacity: float = 100.0
     #: Reservoir wall to ambient [W/K].
@@ -144,12 +139,6 @@ class ChemofluidicTruthEffects:
     chamber_leak_area: float = 5e-10
     #: Leak of the reservoir (fittings, transducer port) [m^2]. 0: tight.
     reservoir_leak_area: float = 5e-10
-    #: Inlet valve opening / closing time constant [s] (10-90% in 3.3 ms). 0: ideal.
-    inlet_valve_time_constant: float = 1.5e-3
-    #: Exponent n of the inlet valve's C_d ~ (dP_valve / 300 kPa)^n. 0: constant.
-    inlet_cd_exponent: float = 0.02
-    #: Nitrogen ullage of the blow-down tank [m^3]. 0: constant tank pressure.
-    tank_ullage_volume: float = 250e-6
     #: Spool actuator dynamics (voice coil, springs, seal friction of
     #: :data:`pipeline.physics.valve.NOMINAL_SPOOL`) in the 25 Hz PID loop with dither (1 = on).
     #: 0: ideal spool, the valve opens exactly the SMC's area.
@@ -170,10 +159,6 @@ class ChemofluidicTruthEffects:
     #: Stribeck: (F_s - F_c)/F_c and the Stribeck velocity [m/s]. 0: Coulomb only.
     static_friction_excess: float = 0.5
     stribeck_velocity: float = 5e-3
-    #: Rig-level scatter (relative RMS, seeded by the rig name): inlet area A_0, catalyst area,
-    #: valve C_e, load friction (B and F_c).
-    inlet_area_scatter: float = 0.02
-    catalyst_area_scatter: float = 0.03
     valve_cd_scatter: float = 0.05
     friction_scatter: float = 0.10
 
@@ -183,23 +168,6 @@ class ChemofluidicTruthEffects:
                 "reservoir_leak_area", "inlet_valve_time_constant", "inlet_cd_exponent", "tank_ullage_volume",
                 "spool_dynamics", "spool_cd_drop", "tube_loss_area", "static_friction_excess",
                 "inlet_area_scatter", "catalyst_area_scatter", "valve_cd_scatter", "friction_scatter")
-
-    @classmethod
-    def none(cls) -> "ChemofluidicTruthEffects":
-        """The nominal Ch. IV model: every effect switched off."""
-        return cls(**{name: 0.0 for name in cls.SWITCHES})
-
-    @classmethod
-    def only(cls, *names: str) -> "ChemofluidicTruthEffects":
-        """Only the named effects on (at their default sizes)."""
-        unknown = set(names) - set(cls.SWITCHES)
-        if unknown:
-            raise ValueError(f"unknown truth effects {sorted(unknown)}")
-        default = cls()
-        return dataclasses.replace(cls.none(), **{n: getattr(default, n) for n in names})
-
-    def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
 
 
 # ------------------------------------------------------------------------------------- catalogue

@@ -44,8 +44,6 @@ number of substeps).
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -53,10 +51,21 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from pipeline.physics.chamber import chamber_volume_rates, chamber_volumes, energy_pressure_rate, wall_heat_loss_rate
+from pipeline.emulate.effects import TruthEffects
+from pipeline.physics.chamber import (
+    chamber_volume_rates,
+    chamber_volumes,
+    energy_pressure_rate,
+    wall_heat_loss_rate,
+)
 from pipeline.physics.load import piston_acceleration, pneumatic_force
 from pipeline.physics.orifice import orifice_mass_flow
-from pipeline.physics.params import CylinderGeometry, LoadParameters, PneumaticRig, ValveParameters
+from pipeline.physics.params import (
+    CylinderGeometry,
+    LoadParameters,
+    PneumaticRig,
+    ValveParameters,
+)
 from pipeline.physics.valve import spool_to_area
 
 #: State vector layout of the truth plant.
@@ -66,7 +75,7 @@ N_STATES = 8
 
 
 @dataclass(frozen=True)
-class PneumaticTruthEffects:
+class PneumaticTruthEffects(TruthEffects):
     """Unmodelled effects of the truth plant; every field is a size, 0 switches it off.
 
     Defaults are the emulator's best physical guesses for the Ch. III rig (all
@@ -122,23 +131,6 @@ class PneumaticTruthEffects:
     SWITCHES = ("heat_transfer_coefficient", "cd_falloff_fraction", "spool_bandwidth_hz", "dither_amplitude",
                 "tube_length", "tube_loss_area", "static_friction_excess", "piston_leak_area",
                 "valve_null_leak_area", "mass_scatter", "friction_scatter", "cd_scatter")
-
-    @classmethod
-    def none(cls) -> "PneumaticTruthEffects":
-        """The nominal model: every effect switched off."""
-        return cls(**{name: 0.0 for name in cls.SWITCHES})
-
-    @classmethod
-    def only(cls, *names: str) -> "PneumaticTruthEffects":
-        """Only the named effects on (at their default sizes)."""
-        unknown = set(names) - set(cls.SWITCHES)
-        if unknown:
-            raise ValueError(f"unknown truth effects {sorted(unknown)}")
-        default = cls()
-        return dataclasses.replace(cls.none(), **{n: getattr(default, n) for n in names})
-
-    def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
 
 
 class PlantParameters(NamedTuple):

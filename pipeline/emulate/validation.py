@@ -49,7 +49,6 @@ has 5 ms of liquid transport (a few cm of small-bore line), the Ch. II model 0.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -60,6 +59,7 @@ import pandas as pd
 
 from pipeline import __version__
 from pipeline.emulate import chemofluidic_plant as plant
+from pipeline.emulate.effects import CatalystTruthEffects
 from pipeline.emulate.experiment import Experiment
 from pipeline.emulate.sensors import PositionSensor, PressureSensor, quantise
 from pipeline.errors import ParameterError, SimulationError
@@ -89,29 +89,13 @@ _TANK_SENSOR_HIGH = (500 * PSI, 1000.0, 100.0)
 
 
 @dataclass(frozen=True)
-class ValidationTruthEffects:
+class ValidationTruthEffects(CatalystTruthEffects):
     """Unmodelled effects of the Ch. II rigs; every field is a size, 0 switches its effect off.
 
     Defaults (all ON) are the emulator's physical estimates; ``none()`` is the
     nominal Ch. II model.
     """
 
-    #: Catalyst-bed heat capacity C_b [J/K] (reaction zone: ~1 cm of Shell 405 granules and steel tube,
-    #: 0.6 + 2 J/K).  The bed temperature replaces the fixed 350 K of eq. (23). 0: fixed catalyst temperature.
-    catalyst_bed_heat_capacity: float = 2.5
-    #: Bed-to-ambient conductance G_b [W/K] (C_b/G_b = 25 s; steady bed 293 + 0.08 Q_D / 0.1 K).
-    catalyst_bed_conductance: float = 0.1
-    #: Bed temperature at the start of a run [K]: warm from earlier firings, below the model's 350 K
-    #: (tau = 46 ms against 9 ms).
-    catalyst_bed_initial_temperature: float = 335.0
-    #: Run-to-run scatter of that temperature (normal, RMS) [K].
-    catalyst_bed_temperature_scatter: float = 5.0
-    #: Loss of catalyst effective area at the start of a run: uniform between min and max (seeded by the
-    #: run); the text: A_cat "changes slowly over a period of time".  0 (max): nominal A_cat.
-    catalyst_area_loss_max: float = 0.08
-    catalyst_area_loss_min: float = 0.03
-    #: Further loss of A_cat during a run, per minute (linear).  0: none.
-    catalyst_area_drift_per_minute: float = 0.01
     #: Wall heat capacity of the 300 cm3 steel vessel [J/K] (~0.6 kg).  With the cylinder value below:
     #: dynamic wall heat exchange Q = G_gw (T_gas - T_wall) instead of eq. (44). 0: eq. (44).
     vessel_wall_heat_capacity: float = 300.0
@@ -126,19 +110,8 @@ class ValidationTruthEffects:
     leak_area: float = 1e-9
     #: Liquid transport delay valve -> bed [s] (the Ch. II model has none). 0: none.
     transport_delay: float = 0.005
-    #: Inlet valve (Parker series 9) opening / closing time constant [s] (10-90% in 3.3 ms). 0: ideal.
-    inlet_valve_time_constant: float = 1.5e-3
     #: Exhaust valve (modified Micro-Air) opening / closing time constant [s]. 0: ideal.
     exhaust_valve_time_constant: float = 3e-3
-    #: Exponent n of C_d = C_d,nom (dP_valve / 300 kPa)^n of the inlet valve. 0: constant C_d.
-    inlet_cd_exponent: float = 0.02
-    #: Nitrogen ullage of the blow-down tank [m^3] (tank pressure falls 0.3% per 0.75 cm3 of liquid).
-    #: 0: constant tank pressure.
-    tank_ullage_volume: float = 250e-6
-    #: Rig-level scatter (relative RMS, seeded by the rig name) of the inlet orifice area A_0.
-    inlet_area_scatter: float = 0.02
-    #: ... of the catalyst effective area A_cat.
-    catalyst_area_scatter: float = 0.03
     #: ... of the exhaust valve discharge coefficient C_e.
     exhaust_cd_scatter: float = 0.05
 
@@ -147,23 +120,6 @@ class ValidationTruthEffects:
                 "vessel_wall_heat_capacity", "cylinder_wall_heat_capacity", "leak_area", "transport_delay",
                 "inlet_valve_time_constant", "exhaust_valve_time_constant", "inlet_cd_exponent",
                 "tank_ullage_volume", "inlet_area_scatter", "catalyst_area_scatter", "exhaust_cd_scatter")
-
-    @classmethod
-    def none(cls) -> "ValidationTruthEffects":
-        """The nominal Ch. II model: every effect switched off."""
-        return cls(**{name: 0.0 for name in cls.SWITCHES})
-
-    @classmethod
-    def only(cls, *names: str) -> "ValidationTruthEffects":
-        """Only the named effects on (at their default sizes)."""
-        unknown = set(names) - set(cls.SWITCHES)
-        if unknown:
-            raise ValueError(f"unknown truth effects {sorted(unknown)}")
-        default = cls()
-        return dataclasses.replace(cls.none(), **{n: getattr(default, n) for n in names})
-
-    def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
 
 
 # ------------------------------------------------------------------------------------- catalogue
