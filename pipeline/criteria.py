@@ -50,7 +50,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import BadInputError, UnitError
+from pipeline.errors import BadInputError
 
 ATMOSPHERE = 101325.0
 
@@ -95,26 +95,11 @@ _UNITS = {
 
 
 def _quantity(key: str, value: Any, where: str) -> float:
-    unit = _UNITS[key]
-    if isinstance(value, bool):
-        raise BadInputError(f"{where}: criteria.{key} must be a number or a quantity string, got {value!r}")
-    if isinstance(value, (int, float)):
-        number = float(value)
-    elif isinstance(value, str):
-        from pipeline.units import ureg
+    from pipeline.units import quantity_value
 
-        try:
-            q = ureg.Quantity(value)
-            if unit:
-                number = float(q.to(unit).magnitude)
-            else:
-                number = float(q.to("dimensionless").magnitude)
-        except Exception as exc:  # pint raises several unrelated classes
-            raise UnitError(value, f"{where}: criteria.{key} needs a quantity in {unit or 'a fraction'} ({exc})") from exc
-    else:
-        raise BadInputError(f"{where}: criteria.{key} must be a number or a quantity string, got {value!r}")
-    if not math.isfinite(number) or (number < 0.0):
-        raise BadInputError(f"{where}: criteria.{key} must be finite and >= 0, got {number!r}")
+    number = quantity_value(value, _UNITS[key], f"{where}: criteria.{key}")
+    if number < 0.0:
+        raise BadInputError(f"{where}: criteria.{key} must be >= 0, got {number!r}")
     return number
 
 

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline.errors import UnitError
+from pipeline.errors import BadInputError, UnitError
 
 if TYPE_CHECKING:  # pint is imported lazily: building the registry costs ~0.6 s
     import pint
@@ -43,6 +43,7 @@ __all__ = [
     "format_unit",
     "from_si",
     "parse_unit",
+    "quantity_value",
     "si_unit_of",
     "to_si",
     "ureg",
@@ -246,6 +247,33 @@ def to_si(
     if is_gauge:
         result = result + np.asarray(atmospheric_pressure, dtype=float)
     return result
+
+
+def quantity_value(value: Any, unit: str, what: str) -> float:
+    """A setting in ``unit`` from a config file: a plain number is taken as already in ``unit`` (SI in
+    our files), a string is a pint quantity (``"0.4 atm"``, ``"2 ms"``) converted to ``unit``.
+
+    Args:
+        value: the number or quantity string as read (TOML).
+        unit: the target unit (``""`` = dimensionless, so ``"10 %"`` gives 0.1).
+        what: where the value comes from, for the message (``"file.toml: criteria.x"``).
+
+    Raises:
+        UnitError: a string that is not a quantity of ``unit``'s dimension.
+        BadInputError: neither a number nor a string, or not finite.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise BadInputError(f"{what} must be a number or a quantity string, got {value!r}")
+    if isinstance(value, str):
+        try:
+            number = float(_registry().Quantity(value).to(unit or "dimensionless").magnitude)
+        except Exception as exc:  # pint raises several unrelated classes
+            raise UnitError(value, f"{what} needs a quantity in {unit or 'a fraction'} ({exc})") from exc
+    else:
+        number = float(value)
+    if not np.isfinite(number):
+        raise BadInputError(f"{what} must be finite, got {value!r}")
+    return number
 
 
 def from_si(

@@ -193,3 +193,19 @@ def test_error_names_the_whole_string_with_its_qualifier():
     with pytest.raises(UnitError) as info:
         to_si(1.0, "PSI gauge")  # pint units are case-sensitive: PSI is not psi
     assert info.value.unit == "PSI gauge" and "'PSI gauge'" in str(info.value)
+
+
+def test_quantity_value_numbers_strings_and_errors():
+    from pipeline.errors import BadInputError, UnitError
+    from pipeline.units import quantity_value
+
+    assert quantity_value(0.3, "s", "x") == 0.3  # a plain number is taken as already in the unit
+    assert quantity_value("0.4 atm", "Pa", "x") == pytest.approx(40530.0)
+    assert quantity_value("2 ms", "s", "x") == pytest.approx(0.002)
+    assert quantity_value("10 %", "", "x") == pytest.approx(0.1)
+    with pytest.raises(UnitError, match="f.toml: c.y needs a quantity in Pa"):
+        quantity_value("3 mm", "Pa", "f.toml: c.y")
+    with pytest.raises(BadInputError, match="number or a quantity string"):
+        quantity_value(True, "Pa", "x")
+    with pytest.raises(BadInputError, match="finite"):
+        quantity_value(float("inf"), "Pa", "x")

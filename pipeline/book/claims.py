@@ -7,7 +7,6 @@ converted to SI once, on loading, with pint (:mod:`pipeline.units`): the rules i
 
 from __future__ import annotations
 
-import math
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -106,23 +105,9 @@ def claims_path() -> Path:
 
 def _quantity(value: Any, unit: str, where: str) -> float:
     """A limit in SI: a plain number is taken as SI already, a string is a pint quantity ("0.4 atm", "2 ms")."""
-    if isinstance(value, bool):
-        raise BadInputError(f"{where}: expected a number or a quantity string, got {value!r}")
-    if isinstance(value, (int, float)):
-        number = float(value)
-    elif isinstance(value, str):
-        from pipeline.units import ureg
+    from pipeline.units import quantity_value
 
-        try:
-            q = ureg.Quantity(value)
-            number = float(q.to(unit or "dimensionless").magnitude)
-        except Exception as exc:  # pint raises several unrelated types
-            raise BadInputError(f"{where}: cannot read {value!r} as a quantity in {unit or 'a fraction'} ({exc})") from exc
-    else:
-        raise BadInputError(f"{where}: expected a number or a quantity string, got {value!r}")
-    if not math.isfinite(number):
-        raise BadInputError(f"{where}: {value!r} is not finite")
-    return number
+    return quantity_value(value, unit, where)
 
 
 def _strings(value: Any, where: str) -> tuple[str, ...]:
