@@ -232,3 +232,47 @@ def test_book_index_and_family_page_in_browser(browser, book, shots):
     # a linked per-log report, of another kind than the servo run above (Ch. II variable stroke)
     report = _check(browser, reports[0], shots, f"book_report_{reports[0].parent.name}")
     _assert_clean(report, min_figures=1)
+
+
+# --- the batch index's sort script, clicked in the browser ------------------------------------------
+
+def test_batch_index_sorts_on_click(browser, tmp_path):
+    """Failures first on load; a click on a metric header sorts numerically (blanks last), a second reverses."""
+    from selenium.webdriver.common.by import By
+
+    from pipeline.batch.index import write_index
+
+    def log(key, state, rms):
+        return {"input": f"/x/{key}.mcap", "name": f"{key}.mcap", "key": key, "sha256": None, "state": state,
+                "reused": False, "status": {"passed": 0, "failed": 1, "error": 2}[state],
+                "error": {"type": "BadInputError", "message": "bad"} if state == "error" else None,
+                "rig": "festo_slt20", "experiment": key, "mode": "sensors", "kind": "pneumatic_servo",
+                "completeness": "complete", "warnings": [], "criteria": [],
+                "metrics": {} if rms is None else {"tracking_rms": rms},
+                "report": None, "summary": None, "seconds": 1.0, "peak_rss_bytes": None}
+
+    logs = [log("a_pass", "passed", 2.0e-3), log("b_fail", "failed", 10.0e-3), log("c_pass", "passed", 0.5e-3),
+            log("d_err", "error", None), log("e_pass", "passed", 1.0e-3)]
+    summary = {"schema_version": "1.0", "kind": "pipeline-batch", "software_version": "0.1.0",
+               "started": "2026-12-12T01:00:00Z", "finished": "2026-12-12T02:00:00Z", "status": 2,
+               "counts": {"passed": 3, "failed": 1, "error": 1, "skipped": 0, "total": 5}, "options": {},
+               "logs": logs}
+    import json
+
+    (tmp_path / "summary.json").write_text(json.dumps(summary))  # the index links it (the runner writes it first)
+    page = write_index(tmp_path, summary, None)
+    check = browser.check_page(page)
+    assert not check.problems(), check.problems()
+    driver = browser.driver
+
+    def order():
+        rows = driver.find_elements(By.CSS_SELECTOR, "table#logs tbody tr")
+        return [r.find_elements(By.TAG_NAME, "td")[0].text.split()[0].removesuffix(".mcap") for r in rows]
+
+    assert order()[:2] == ["d_err", "b_fail"]  # failures first, errors before failed criteria
+    headers = driver.find_elements(By.CSS_SELECTOR, "table#logs thead th")
+    rms = next(h for h in headers if h.text.startswith("tracking_rms"))
+    rms.click()
+    assert order() == ["c_pass", "e_pass", "a_pass", "b_fail", "d_err"]  # 0.5 < 1 < 2 < 10 mm, blank last
+    rms.click()
+    assert order()[:4] == ["b_fail", "a_pass", "e_pass", "c_pass"]  # reversed; the blank stays out of the way
