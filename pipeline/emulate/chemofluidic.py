@@ -159,6 +159,8 @@ class ChemofluidicTruthEffects(CatalystTruthEffects):
     #: Stribeck: (F_s - F_c)/F_c and the Stribeck velocity [m/s]. 0: Coulomb only.
     static_friction_excess: float = 0.5
     stribeck_velocity: float = 5e-3
+    #: Rig-level scatter (relative RMS, seeded by the rig name) of the valve C_e and of the load friction
+    #: (B and F_c); inlet and catalyst areas: :class:`~pipeline.emulate.effects.CatalystTruthEffects`.
     valve_cd_scatter: float = 0.05
     friction_scatter: float = 0.10
 

@@ -112,7 +112,7 @@ class ValidationTruthEffects(CatalystTruthEffects):
     transport_delay: float = 0.005
     #: Exhaust valve (modified Micro-Air) opening / closing time constant [s]. 0: ideal.
     exhaust_valve_time_constant: float = 3e-3
-    #: ... of the exhaust valve discharge coefficient C_e.
+    #: Rig-level scatter (relative RMS, seeded by the rig name) of the exhaust valve discharge coefficient C_e.
     exhaust_cd_scatter: float = 0.05
 
     #: Fields that switch an effect (the others are parameters of one of these).
