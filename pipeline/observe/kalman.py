@@ -15,7 +15,7 @@ that the covariance is well conditioned; inputs and outputs are SI.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -97,6 +97,21 @@ def plant_constants(rig: PneumaticRig, chamber_gamma: float | None = None) -> np
                      g.temperature, g.gamma, gc])
 
 
+def _check_filter_settings(process_noise: Any, position_noise: float, velocity_noise: float,
+                           initial_velocity_std: float, initial_pressure_std: float,
+                           substeps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The UKF's noise settings as arrays (process noise q, then measurement/initial standard deviations)."""
+    q = np.asarray(process_noise, dtype=np.float64)
+    noise = np.array([position_noise, velocity_noise, initial_velocity_std, initial_pressure_std])
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or not np.all(q > 0):
+        raise BadInputError(f"process_noise must be 4 positive standard deviations, got {process_noise!r}")
+    if not np.all(np.isfinite(noise)) or not np.all(noise > 0):
+        raise BadInputError("position_noise, velocity_noise and the initial standard deviations must be > 0")
+    if int(substeps) < 1:
+        raise BadInputError(f"substeps must be >= 1, got {substeps!r}")
+    return q, noise
+
+
 def ukf_pneumatic(time, position, valve_area, supply_pressure, rig: PneumaticRig, initial_pressure=None,
                   position_noise: float = 2e-5, process_noise=(1e-6, 2e-3, 2e3, 2e3), velocity=None,
                   velocity_noise: float = 5e-3, initial_velocity_std: float = 0.05,
@@ -110,7 +125,6 @@ def ukf_pneumatic(time, position, valve_area, supply_pressure, rig: PneumaticRig
     Lyapunov observers (default atmospheric) with ``initial_pressure_std``
     [Pa].  Returns :class:`UKFResult` (unpacks as ``pa_hat, pb_hat, states``).
     """
-    from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
     _inputs.check_rig(rig, PneumaticRig, "ukf_pneumatic")
     t = _inputs.time_axis(time)
@@ -120,14 +134,8 @@ def ukf_pneumatic(time, position, valve_area, supply_pressure, rig: PneumaticRig
     ps = _inputs.pressure_channel(supply_pressure, "supply_pressure", n)
     v_meas = None if velocity is None else _inputs.channel(velocity, "velocity", n)
     pa0, pb0 = _inputs.initial_pressures(initial_pressure, rig.atmospheric_pressure)
-    q = np.asarray(process_noise, dtype=np.float64)
-    noise = np.array([position_noise, velocity_noise, initial_velocity_std, initial_pressure_std])
-    if q.shape != (4,) or not np.all(np.isfinite(q)) or not np.all(q > 0):
-        raise BadInputError(f"process_noise must be 4 positive standard deviations, got {process_noise!r}")
-    if not np.all(np.isfinite(noise)) or not np.all(noise > 0):
-        raise BadInputError("position_noise, velocity_noise and the initial standard deviations must be > 0")
-    if int(substeps) < 1:
-        raise BadInputError(f"substeps must be >= 1, got {substeps!r}")
+    q, noise = _check_filter_settings(process_noise, position_noise, velocity_noise, initial_velocity_std,
+                                      initial_pressure_std, substeps)
     consts = plant_constants(rig, chamber_gamma)
     nsub = int(substeps)
     cyl, load = rig.cylinder, rig.load
@@ -230,14 +238,8 @@ def ukf_chemofluidic(time, position, valve_area, reservoir_pressure, rig: Chemof
     pr = _inputs.pressure_channel(reservoir_pressure, "reservoir_pressure", n)
     v_meas = None if velocity is None else _inputs.channel(velocity, "velocity", n)
     pa0, pb0 = _inputs.initial_pressures(initial_pressure, rig.atmospheric_pressure)
-    q = np.asarray(process_noise, dtype=np.float64)
-    noise = np.array([position_noise, velocity_noise, initial_velocity_std, initial_pressure_std])
-    if q.shape != (4,) or not np.all(np.isfinite(q)) or not np.all(q > 0):
-        raise BadInputError(f"process_noise must be 4 positive standard deviations, got {process_noise!r}")
-    if not np.all(np.isfinite(noise)) or not np.all(noise > 0):
-        raise BadInputError("position_noise, velocity_noise and the initial standard deviations must be > 0")
-    if int(substeps) < 1:
-        raise BadInputError(f"substeps must be >= 1, got {substeps!r}")
+    q, noise = _check_filter_settings(process_noise, position_noise, velocity_noise, initial_velocity_std,
+                                      initial_pressure_std, substeps)
     h, heat = chemofluidic_observer_constants(rig)
     g = rig.products.gas
     consts = np.array([rig.valve.discharge_coefficient, rig.atmospheric_pressure, g.gas_constant, g.temperature,
