@@ -55,6 +55,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         for p in problems:
             print(f"checksum: {p}", file=sys.stderr)
         if problems:
+            import json
+            from pathlib import Path
+
+            reference = json.loads(Path(args.check).read_text())
+            print("checksum: " + datasets.describe_environment_difference(reference), file=sys.stderr)
             return EXIT_CRITERION_FAILED
         print(f"all checksums match {args.check}")
     return EXIT_OK

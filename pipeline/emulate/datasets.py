@@ -25,7 +25,18 @@ MANIFEST_NAME = "manifest.json"
 #: 1 mK, 1e-12 m^2 (1e-6 mm^2) -- far below every sensor's ADC step and every error we audit, and
 #: what keeps the shipped folder under 50 MB.
 DATASET_DECIMALS = {"Pa": 1, "m/s": 7, "m/s**2": 5, "K": 3, "m**2": 12}
-MANIFEST_VERSION = 1
+MANIFEST_VERSION = 2
+
+#: Significant digits kept of float metadata in the shipped files. End-state diagnostics such as
+#: ``mass_in_total`` or ``bed_temperature_end`` are integrals over the whole run whose last bits
+#: depend on the CPU's vector paths (AVX-512 vs AVX2 give different roundings in numpy/numba): on
+#: an AVX2 machine ``bed_temperature_end`` came out 343.97612168955453 where the AVX-512 build had
+#: written 343.9761216895547. The logged samples are quantised to DATASET_DECIMALS and agree; the
+#: metadata must be rounded too, or no other machine reproduces the checksums.
+METADATA_SIGNIFICANT_DIGITS = 10
+
+#: Packages whose versions decide the bytes of the shipped files; the manifest records them.
+BUILD_PACKAGES = ("numpy", "scipy", "numba", "pandas", "CoolProp", "mcap", "zstandard", "pint")
 
 
 @dataclass(frozen=True)
@@ -43,7 +54,7 @@ def build_one(name: str, outdir: str | os.PathLike) -> BuiltDataset:
     from pipeline.logformat import COMPACT_DECIMALS, file_sha256, write_csv, write_mcap
 
     exp = find(name)
-    log = simulate(exp)
+    log = portable_metadata(simulate(exp))
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, dict[str, Any]] = {}
@@ -59,6 +70,47 @@ def build_one(name: str, outdir: str | os.PathLike) -> BuiltDataset:
         "files": files, "metrics": metrics,
     }
     return BuiltDataset(exp.name, files, metrics, entry)
+
+
+def portable_metadata(log, digits: int = METADATA_SIGNIFICANT_DIGITS):
+    """``log`` with every float metadata value rounded to ``digits`` significant digits.
+
+    Why: see :data:`METADATA_SIGNIFICANT_DIGITS`; the samples themselves are untouched.
+    """
+    from dataclasses import replace
+
+    def portable(value: Any) -> Any:
+        if isinstance(value, float) and value == value and abs(value) != float("inf"):
+            return float(f"{value:.{digits}g}")
+        return value
+
+    return replace(log, metadata={k: portable(v) for k, v in log.metadata.items()})
+
+
+def build_environment() -> dict[str, str]:
+    """Python, platform and the versions of :data:`BUILD_PACKAGES` in this interpreter."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    env = {"python": platform.python_version(), "machine": platform.machine()}
+    for name in BUILD_PACKAGES:
+        try:
+            env[name] = version(name)
+        except PackageNotFoundError:  # pragma: no cover - every one is a dependency
+            env[name] = "not installed"
+    return env
+
+
+def describe_environment_difference(reference: dict[str, Any]) -> str:
+    """One line naming the packages whose version differs from the manifest's build environment."""
+    built = reference.get("build_environment") or {}
+    here = build_environment()
+    if not built:
+        return f"the reference manifest records no build environment; this one: {here}"
+    diff = [f"{k} {built.get(k, '?')} -> {here.get(k, '?')}" for k in sorted(set(built) | set(here))
+            if built.get(k) != here.get(k)]
+    return ("built with " + ", ".join(f"{k} {v}" for k, v in sorted(built.items()))
+            + "; differs here: " + (", ".join(diff) if diff else "nothing (same versions; look at the CPU or code)"))
 
 
 def build(outdir: str | os.PathLike, names: Iterable[str] | None = None, workers: int | None = None,
@@ -87,6 +139,7 @@ def build(outdir: str | os.PathLike, names: Iterable[str] | None = None, workers
     manifest = {
         "manifest_version": MANIFEST_VERSION,
         "software_version": __version__,
+        "build_environment": build_environment(),
         "datasets": [results[n].entry for n in selected],
     }
     write_json_atomic(manifest, Path(outdir) / MANIFEST_NAME)

@@ -72,7 +72,27 @@ def test_rebuild_reproduces_checksums(tmp_path):
     names = _fastest({"pneumatic_servo", "held_cylinder", "chemofluidic_servo"})
     built = datasets.build(tmp_path, names, workers=1)
     problems = datasets.compare_checksums(built, MANIFEST)
-    assert not problems, problems
+    assert not problems, (problems, datasets.describe_environment_difference(_manifest()))
+
+
+def test_float_metadata_is_rounded_and_samples_untouched():
+    from pipeline.log import Log
+    import pandas as pd
+    log = Log(data=pd.DataFrame({"position": [0.1, 0.2]}, index=pd.Index([0.0, 0.001], name="time")),
+              metadata={"bed_temperature_end": 343.97612168955453, "seed": 7, "rig": "x", "nan": float("nan")})
+    # the AVX2 and AVX-512 builds of the same run: equal once rounded
+    other = Log(data=log.data, metadata={**log.metadata, "bed_temperature_end": 343.9761216895547})
+    a, b = datasets.portable_metadata(log), datasets.portable_metadata(other)
+    assert a.metadata["bed_temperature_end"] == b.metadata["bed_temperature_end"] == 343.9761217
+    assert a.metadata["seed"] == 7 and a.metadata["rig"] == "x" and a.metadata["nan"] != a.metadata["nan"]
+    assert a.data is log.data and log.metadata["bed_temperature_end"] == 343.97612168955453
+
+
+def test_manifest_records_build_environment_and_names_differences():
+    recorded = _manifest()["build_environment"]
+    assert {"python", "numpy", "numba", "CoolProp"} <= set(recorded)
+    line = datasets.describe_environment_difference({"build_environment": {**recorded, "numpy": "0.0.1"}})
+    assert "numpy 0.0.1 -> " in line and "numba" not in line.split("differs here:")[1]
 
 
 def test_readme_table_matches_manifest():
