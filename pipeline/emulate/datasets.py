@@ -29,10 +29,11 @@ MANIFEST_VERSION = 2
 
 #: Significant digits kept of float metadata in the shipped files. End-state diagnostics such as
 #: ``mass_in_total`` or ``bed_temperature_end`` are integrals over the whole run whose last bits
-#: depend on the CPU's vector paths (AVX-512 vs AVX2 give different roundings in numpy/numba): on
-#: an AVX2 machine ``bed_temperature_end`` came out 343.97612168955453 where the AVX-512 build had
-#: written 343.9761216895547. The logged samples are quantised to DATASET_DECIMALS and agree; the
-#: metadata must be rounded too, or no other machine reproduces the checksums.
+#: differ between machines: with the newest package versions on an AVX2 machine (no AVX-512)
+#: ``bed_temperature_end`` came out 343.97612168955453 where the shipped file had 343.9761216895547
+#: (the CPU's vector paths in numpy/numba are the likely cause; the earlier build's versions were
+#: not recorded). The logged samples are quantised to DATASET_DECIMALS and agreed bit for bit; the
+#: metadata must be rounded too, or another machine does not reproduce the checksums.
 METADATA_SIGNIFICANT_DIGITS = 10
 
 #: Packages whose versions decide the bytes of the shipped files; the manifest records them.
