@@ -51,6 +51,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import BadInputError
+from pipeline.kinds import is_servo
 
 ATMOSPHERE = 101325.0
 
@@ -181,7 +182,7 @@ def evaluate(metrics: Mapping[str, Any], context: Mapping[str, Any], config: Cri
     rig_kind = context.get("rig_kind")
     kind = context.get("kind") or ""
     settings = context.get("settings") or {}
-    servo = kind.endswith("_servo") or ("observers" in metrics and metrics["observers"])
+    servo = is_servo(kind)
     disabled = set(config.disabled)
 
     # observer error bands, convergence and phase delay -------------------------------------------

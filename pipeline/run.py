@@ -60,6 +60,7 @@ from pipeline import __version__
 from pipeline.criteria import evaluate, exit_status, load_criteria
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Log
+from pipeline.kinds import is_servo, log_kind
 from pipeline.observe.audit import audit_chamber
 from pipeline.observe.offline import (DEFAULT_INITIAL_PRESSURE, OBSERVERS, UKF_MAX_SAMPLES, ObserverRun,
                                       run_observers)
@@ -668,13 +669,12 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
     cond = condition_log(raw, derivative_method)
     lap("condition")
     md = cond.metadata
-    kind = str(md.get("kind", ""))
     settings = _settings(md)
     warnings = list(cond.warnings)
+    kind = log_kind(cond, rig, warnings)
 
     # observe + audit
-    servo = kind.endswith("_servo") or (not kind and cond.has("position") and
-                                        (cond.has("valve_area") or cond.has("spool_position")))
+    servo = is_servo(kind)
     metrics: dict[str, Any] = {}
     derived: dict[str, np.ndarray] = {}
     if servo:

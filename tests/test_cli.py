@@ -92,11 +92,15 @@ def test_run_and_identify_commands(tmp_path, capsys):
     params = tmp_path / "identified.toml"
     assert main(["identify", str(data / "pneu_sine_2hz_sensors.mcap"), "-o", str(params)]) == 0
     rig = load_rig(params)
-    assert 0.3 < rig.valve.discharge_coefficient < 1.0
+    # measured: Cd 0.6829 +/- 0.0021, B 43.06 N s/m, F_c 11.27 N (the emulated rig's Cd at 2 Hz is ~0.68)
+    assert abs(rig.valve.discharge_coefficient - 0.683) < 0.01
+    assert abs(rig.load.viscous_friction - 43.06) < 1.0 and abs(rig.load.coulomb_friction - 11.27) < 0.5
     out = tmp_path / "run"
     code = main(["run", str(data / "pneu_sine_2p5hz_observer.mcap"), "-o", str(out), "--params", str(params)])
     summary = json.loads((out / "summary.json").read_text())
-    assert code == (1 if summary["status"] else 0)
+    # measured: 4 passed, 1 failed (force-error observer, chamber b: -71.0 kPa against the +/-0.6 atm band)
+    failed = [c["name"] for c in summary["criteria"] if c["status"] == "failed"]
+    assert failed == ["observer_error_band/force_error/b"] and summary["status"] == 1 and code == 1
     assert (out / "derived.parquet").is_file() and (out / "derived.mcap").is_file()
     assert (out / "report.html").is_file() and summary["outputs"]["report"] == "report.html"
     text = capsys.readouterr().out

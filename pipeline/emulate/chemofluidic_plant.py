@@ -114,7 +114,7 @@ import numpy as np
 from numba import njit
 
 from pipeline.physics.catalyst import catalyst_pack_step
-from pipeline.physics.chamber import chamber_volume_rates, chamber_volumes, energy_pressure_rate
+from pipeline.physics.chamber import chamber_volume_rates, chamber_volumes, energy_pressure_rate, heat_loss_ramp
 from pipeline.physics.liquid import series_flow_coefficient
 from pipeline.physics.load import piston_acceleration, pneumatic_force
 from pipeline.physics.orifice import orifice_mass_flow, valve_chamber_mass_flow
@@ -135,8 +135,6 @@ from pipeline.physics.thermochem import (
 )
 from pipeline.physics.valve import SpoolParameters, spool_step, spool_to_area
 
-#: Heat-loss ramp of the nominal eq. (44) above atmospheric pressure [Pa] (as the energy observer).
-HEAT_LOSS_RAMP = 1000.0
 #: Karnopp rest band of the piston [m/s] (as pipeline.physics.load).
 REST_VELOCITY = 1e-5
 
@@ -382,14 +380,6 @@ def catalyst_substep(m_cat, mdot_in, prop, temperature, h):
     return m_new, mdot_d, q_d, h_out
 
 
-@njit(cache=True)
-def _ramp(p, p_atm):
-    r = (p - p_atm) / HEAT_LOSS_RAMP
-    if r <= 0.0:
-        return 0.0
-    if r >= 1.0:
-        return 1.0
-    return r
 
 
 @njit(cache=True)
@@ -399,7 +389,7 @@ def wall_terms(p, t_gas, t_wall, c, wall_capacity, outer_conductance):
         t_phys = c.ambient_temperature + c.temperature_scale * (t_gas - c.ambient_temperature)
         q = c.wall_gas_conductance * (t_phys - t_wall)
         return q, (q - outer_conductance * (t_wall - c.ambient_temperature)) / wall_capacity
-    return c.model_heat_loss * _ramp(p, c.atmospheric_pressure), 0.0
+    return c.model_heat_loss * heat_loss_ramp(p, c.atmospheric_pressure), 0.0
 
 
 @njit(cache=True)

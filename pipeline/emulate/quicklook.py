@@ -9,22 +9,22 @@ emulated log has it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pipeline.log import Log
+from pipeline.observe.audit import ATMOSPHERE, first_entry  # noqa: F401 (ATMOSPHERE re-exported)
 
-#: One standard atmosphere [Pa]; the dissertation states observer errors in atm.
-ATMOSPHERE = 101325.0
 
 
 def convergence_time(time: np.ndarray, error: np.ndarray, band: float) -> float:
-    """First time after which |error| stays within ``band`` [same unit] to the end; NaN if never."""
-    outside = np.flatnonzero(np.abs(error) > band)
-    if outside.size == 0:
-        return float(time[0])
-    if outside[-1] == len(error) - 1:
-        return float("nan")
-    return float(time[outside[-1] + 1])
+    """First time after which |error| stays within ``band`` [same unit] to the end; NaN if never.
+
+    :func:`pipeline.observe.audit.first_entry` with an infinite hold, no interpolation.
+    """
+    return first_entry(np.asarray(time, dtype=float), np.abs(np.asarray(error, dtype=float)) - band,
+                       hold=math.inf, interpolate=False)
 
 
 def observer_error_after_convergence(time, estimate, truth, band: float = 0.1 * ATMOSPHERE,
@@ -36,9 +36,9 @@ def observer_error_after_convergence(time, estimate, truth, band: float = 0.1 * 
     is later (a start transient inside the band is not "after convergence").
     """
     err = np.asarray(estimate) - np.asarray(truth)
-    inside = np.flatnonzero(np.abs(err) <= band)
-    t_conv = float(time[inside[0]]) if inside.size else float("nan")
-    start = max(t_conv, float(time[0]) + settle) if inside.size else np.inf
+    # first sample inside the band: pipeline.observe.audit.first_entry without hold or interpolation
+    t_conv = first_entry(np.asarray(time, dtype=float), np.abs(err) - band, hold=0.0, interpolate=False)
+    start = max(t_conv, float(time[0]) + settle) if math.isfinite(t_conv) else np.inf
     sel = time >= start
     if not np.any(sel):
         return {"convergence_time": t_conv, "max_error": float("nan"), "rms_error": float("nan"),

@@ -181,13 +181,6 @@ class RigConfig:
     native_names: bool = True
     mcap: McapMapping | None = None
 
-    def spec_for_source(self, source: str, field_name: str | None = None) -> ChannelSpec | None:
-        """The channel spec reading ``source`` (and ``field_name``), if any."""
-        for spec in self.channels.values():
-            if spec.source == source and spec.field == field_name:
-                return spec
-        return None
-
     def ignores(self, source: str) -> bool:
         """True if ``source`` (a column, a topic or ``topic/field``) is listed under ``ignore``.
 

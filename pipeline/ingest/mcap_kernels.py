@@ -8,11 +8,11 @@ decompressed chunk at once:
   buffer, stopping cleanly at a partial record (salvage of a cut chunk);
 - :func:`gather_messages`: the fixed 22-byte Message header (channel_id u16,
   sequence u32, log_time u64, publish_time u64) and the payload span;
-- :func:`scan_scalar_json`: the ``{"key": <number>}`` / ``<number>`` payload
-  pattern, with a strict JSON-number grammar, so that the numbers can be
-  parsed in bulk (pyarrow's string->float64 cast, correctly rounded);
-- :func:`compact_spans` / :func:`compact_lines`: copy payload pieces into one
-  contiguous buffer (a pyarrow string array, or NDJSON for ``pyarrow.json``);
+- :func:`extract_scalar_json`: the ``{"key": <number>}`` / ``<number>`` payload
+  pattern, with a strict JSON-number grammar, matched and its number texts copied
+  into one buffer, so that the numbers can be parsed in bulk (pyarrow's
+  string->float64 cast, correctly rounded);
+- :func:`compact_lines`: the payloads as one NDJSON buffer for ``pyarrow.json``;
 - :func:`find_chunk_record`: resynchronisation after a damaged record length
   (MCAP has no sync marker; a Chunk record header is self-checking enough);
 - :func:`decode_flat_protobuf`: a decoder for protobuf messages made only of
@@ -203,7 +203,7 @@ def _json_number_end(buf, i, end):
     return i
 
 
-#: scan_scalar_json kinds
+#: payload kinds of :func:`_scan_one`
 SCALAR_FAIL = 0
 SCALAR_KEYED = 1  # {"key": number}
 SCALAR_BARE = 2  # number
@@ -261,29 +261,6 @@ def _scan_one(buf, i, end):
     if i != end:
         return SCALAR_FAIL, 0, 0, 0
     return (SCALAR_KEYED if keyed else SCALAR_BARE), np.int64(h), start, n_end
-
-
-@njit(cache=True)
-def scan_scalar_json(buf, pay_off, pay_len):
-    """Match each payload against ``{"key": <number>}`` or a bare ``<number>``.
-
-    Returns:
-        (kind int8[m], key_hash int64[m], num_off int64[m], num_len int64[m]):
-        ``key_hash`` is FNV-1a-64 of the key bytes (0 for a bare number);
-        keys with escapes fail (the caller falls back to ``json.loads``).
-    """
-    m = pay_off.size
-    kind = np.zeros(m, np.int8)
-    key_hash = np.zeros(m, np.int64)
-    num_off = np.zeros(m, np.int64)
-    num_len = np.zeros(m, np.int64)
-    for j in range(m):
-        k, h, a, b = _scan_one(buf, pay_off[j], pay_off[j] + pay_len[j])
-        kind[j] = k
-        key_hash[j] = h
-        num_off[j] = a
-        num_len[j] = b - a
-    return kind, key_hash, num_off, num_len
 
 
 @njit(cache=True)
@@ -360,31 +337,11 @@ def group_by_channel(chan):
 
 @njit(cache=True)
 def fnv1a(data):
-    """FNV-1a-64 of a uint8 array, as scan_scalar_json computes key hashes."""
+    """FNV-1a-64 of a uint8 array, as :func:`_scan_one` computes key hashes."""
     h = np.uint64(14695981039346656037)
     for c in data:
         h = (h ^ np.uint64(c)) * np.uint64(1099511628211)
     return np.int64(h)
-
-
-@njit(cache=True)
-def compact_spans(buf, off, length):
-    """Concatenate ``buf[off[j]:off[j]+length[j]]``; int32 offsets for a pyarrow string array."""
-    m = off.size
-    offsets = np.empty(m + 1, np.int32)
-    total = 0
-    for j in range(m):
-        offsets[j] = total
-        total += length[j]
-    offsets[m] = total
-    data = np.empty(total, np.uint8)
-    p = 0
-    for j in range(m):
-        o = off[j]
-        for k in range(length[j]):
-            data[p] = buf[o + k]
-            p += 1
-    return data, offsets
 
 
 @njit(cache=True)

@@ -25,7 +25,8 @@ Convergence time (:func:`convergence_time`)
     With ``hold=0`` and without interpolation this is the first-entry rule of
     :func:`pipeline.emulate.quicklook.observer_error_after_convergence`
     (the quick-look's other helper, ``quicklook.convergence_time``, is the
-    stricter "inside until the end" rule, which this module does not use).
+    stricter "inside until the end" rule, ``hold`` infinite): all three are
+    :func:`first_entry`.
     Two bands: 0.1 atm absolute (:data:`ABSOLUTE_BAND`) and 10% of the
     reference's magnitude (|e| <= 0.1 |reference|, :data:`RELATIVE_BAND`).
 
@@ -89,10 +90,15 @@ def _as_arrays(time, *arrays) -> tuple[np.ndarray, ...]:
     return tuple(out)
 
 
-def _first_entry(time: np.ndarray, excess: np.ndarray, hold: float) -> float:
-    """Interpolated time where ``excess`` (|e| - band, <= 0 inside) first goes <= 0 and stays so for ``hold``.
+def first_entry(time: np.ndarray, excess: np.ndarray, hold: float = DEFAULT_HOLD, interpolate: bool = True) -> float:
+    """Time where ``excess`` (|e| - band, <= 0 inside) first goes <= 0 and stays so for ``hold`` [s].
 
-    NaN samples count as outside.  Returns NaN if no such entry exists.
+    The one convergence rule of the package (module docstring): :func:`convergence_time`
+    uses it with the hold and the interpolated crossing; the emulator's quick-look
+    (:mod:`pipeline.emulate.quicklook`) with ``hold=0`` (first sample inside) and
+    ``hold=inf`` (inside until the end), without interpolation.  A run of samples
+    inside that reaches the end of the log holds whatever ``hold`` is.  NaN samples
+    count as outside.  Returns the absolute time, NaN if no such entry exists.
     """
     inside = excess <= 0.0  # NaN -> False
     if not inside.any():
@@ -106,8 +112,8 @@ def _first_entry(time: np.ndarray, excess: np.ndarray, hold: float) -> float:
         last = e - 1
         # the run holds if it lasts hold seconds, or runs to the end of the log
         if e == n or time[last] - time[s] >= hold:
-            if s == 0:
-                return float(time[0])
+            if s == 0 or not interpolate:
+                return float(time[s])
             # linear crossing between sample s-1 (outside) and s (inside)
             a, b = excess[s - 1], excess[s]
             if np.isfinite(a) and a > b:
@@ -129,7 +135,7 @@ def convergence_time(time, estimate, reference, band: float = ABSOLUTE_BAND,
         raise BadInputError(f"band must be > 0 and hold >= 0, got {band!r}, {hold!r}")
     err = np.abs(est - ref)
     limit = band * np.abs(ref) if relative else band
-    t_c = _first_entry(t, err - limit, hold)
+    t_c = first_entry(t, err - limit, hold)
     return t_c - float(t[0]) if math.isfinite(t_c) else math.nan
 
 

@@ -63,13 +63,11 @@ from numba import float64, njit, vectorize
 
 from ..errors import BadInputError
 from ..physics import thermochem
-from ..physics.chamber import wall_heat_loss_rate
+from ..physics.chamber import HEAT_LOSS_RAMP, wall_heat_loss_rate
 from ..physics.params import ChemofluidicRig, PneumaticRig
 from . import _inputs
 from ._ode import VOLUME_FLOOR, advance_chamber, orifice_constants
 
-#: Width of the ramp over which the chamber heat loss is switched in above atmospheric [Pa].
-HEAT_LOSS_RAMP = 1000.0
 
 
 @njit(cache=True)

@@ -8,6 +8,9 @@
   With H = cp T mdot and cp = gamma R/(gamma-1) it reduces to eq. (2).
 - :func:`chamber_volumes`, :func:`chamber_volume_rates`: Ch. II eqs. (49), (50)
   with dead volumes.
+- :data:`HEAT_LOSS_RAMP`, :func:`heat_loss_ramp`: the fraction of the eq. (44)
+  wall loss applied at a pressure (observer, replay, identification and the
+  nominal plant share it).
 
 SI units throughout; numba ufuncs (broadcast over arrays, callable from njit).
 """
@@ -15,6 +18,20 @@ SI units throughout; numba ufuncs (broadcast over arrays, callable from njit).
 from __future__ import annotations
 
 from numba import float64, njit, vectorize
+
+#: Width of the ramp [Pa] over which the constant eq. (44) wall heat loss is switched in above
+#: atmospheric: a constant loss would pull a closed, resting volume below atmospheric without bound.
+HEAT_LOSS_RAMP = 1000.0
+
+
+@njit(cache=True)
+def heat_loss_ramp(p, p_atm):
+    """Fraction (0..1) of the wall heat loss (Ch. II eq. 44) applied at pressure ``p`` [Pa]: linear over
+    :data:`HEAT_LOSS_RAMP` above atmospheric ``p_atm``, none at or below it."""
+    r = (p - p_atm) / HEAT_LOSS_RAMP
+    if r <= 0.0:
+        return 0.0
+    return 1.0 if r >= 1.0 else r
 
 
 @vectorize([float64(float64, float64, float64, float64, float64, float64, float64)], cache=True)

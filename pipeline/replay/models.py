@@ -54,26 +54,22 @@ import numpy as np
 from numba import njit
 
 from pipeline.errors import BadInputError
+from pipeline.kinds import SERVO_KINDS, SINGLE_VOLUME_KINDS
 from pipeline.log import Log
 from pipeline.observe._ode import advance_chamber, orifice_constants
 from pipeline.observe.energy import chemofluidic_observer_constants, energy_observer_chemofluidic, held_volumes
 from pipeline.observe.offline import hold_missing as _held
 from pipeline.observe.offline import observer_inputs
 from pipeline.physics.catalyst import catalyst_pack_step
-from pipeline.physics.chamber import energy_pressure_rate
+from pipeline.physics.chamber import energy_pressure_rate, heat_loss_ramp
 from pipeline.physics.liquid import inlet_mass_flow
 from pipeline.physics.orifice import orifice_mass_flow
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig
 
 #: Sub-steps per log sample of the single-volume model.
 SUBSTEPS = 10
-#: Width of the ramp of the eq. (44) loss above atmospheric [Pa] (as the observer and the nominal plant).
-HEAT_LOSS_RAMP = 1000.0
 #: Density of the calibration water when the log does not say [kg/m^3].
 WATER_DENSITY = 1000.0
-#: Ch. II validation kinds and the servo kinds this module replays.
-SINGLE_VOLUME_KINDS = ("fixed_vessel", "held_cylinder", "variable_stroke")
-SERVO_KINDS = ("pneumatic_servo", "chemofluidic_servo")
 
 
 # ------------------------------------------------------------------------------------------- metrics
@@ -102,17 +98,9 @@ def prediction_metrics(predicted, measured) -> dict[str, float]:
 # ------------------------------------------------------------------------------------------- Ch. II
 
 @njit(cache=True)
-def _heat_ramp(p, p_atm):
-    r = (p - p_atm) / HEAT_LOSS_RAMP
-    if r <= 0.0:
-        return 0.0
-    return 1.0 if r >= 1.0 else r
-
-
-@njit(cache=True)
 def _single_volume_rate(p, volume, volume_rate, h_in, exhaust_area, h_products, q_loss, p_atm, t_e, r, gamma):
     h_out = orifice_mass_flow(exhaust_area, p, p_atm, t_e, r, gamma) * h_products
-    return energy_pressure_rate(p, volume, volume_rate, h_in, h_out, q_loss * _heat_ramp(p, p_atm), gamma)
+    return energy_pressure_rate(p, volume, volume_rate, h_in, h_out, q_loss * heat_loss_ramp(p, p_atm), gamma)
 
 
 @njit(cache=True)

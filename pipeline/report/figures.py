@@ -30,6 +30,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from pipeline.kinds import SERVO_KINDS, SINGLE_VOLUME_KINDS
 from pipeline.report.tables import lookup
 
 __all__ = [
@@ -53,8 +54,6 @@ OBSERVER_CHANNELS: dict[str, str] = {
 _OBSERVER_TITLES = {"energy": "energy-based observer", "force_error": "force-error observer",
                     "ukf": "UKF (baseline)", "onboard": "on-board observer (rig's estimate/*)"}
 
-SERVO_KINDS = ("pneumatic_servo", "chemofluidic_servo")
-CH2_KINDS = ("fixed_vessel", "held_cylinder", "variable_stroke")
 
 # display units (pint syntax) per quantity
 _P, _DP, _X, _V, _A, _Q = "kPa", "atm", "mm", "mm/s", "m/s**2", "g/s"
@@ -595,7 +594,7 @@ def report_figures(summary: Mapping[str, Any], derived: pd.DataFrame, *,
         builders = [*observers, lambda: _position_figure(summary, tr), lambda: _reservoir_figure(summary, tr),
                     lambda: _replay_figure(summary, tr, valves=False), lambda: _derivatives_figure(summary, tr),
                     lambda: _bode_figure(summary)]
-    elif kind in CH2_KINDS:
+    elif kind in SINGLE_VOLUME_KINDS:
         builders = [lambda: _replay_figure(summary, tr, valves=True), lambda: _position_figure(summary, tr),
                     lambda: _derivatives_figure(summary, tr)]
     elif kind == "water_calibration":

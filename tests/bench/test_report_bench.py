@@ -30,7 +30,10 @@ def test_report_area_tiny(tmp_path):
     assert out["figures"][0]["absolute_limit"] == report.REPORT_SECONDS_LIMIT
     assert out["figures"][1]["ok"] is None and out["figures"][2]["ok"] is None
     size = out["figures"][2]
-    assert size["ratio"] == size["value"] / size["baseline"]
+    long_html = tmp_path / "report" / "runs" / "long_log" / "report.html"
+    assert size["value"] == long_html.stat().st_size and size["baseline"] == out["baseline_html_bytes"]
+    # measured: the shortened long log's report is 4.97x the empty notebook's export (figures embedded as PNG)
+    assert 4.0 < size["ratio"] < 6.0, size["ratio"]
     text = report.format_benchmark(out)
     assert "empty notebook" in text and "ch2_cyl_1in_exhaust" in text and "MB" in text
 

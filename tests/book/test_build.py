@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from pipeline.book import NOT_REPRODUCED, REPRODUCED, reproduce
-from pipeline.book.pages import render_book
+from pipeline.book.pages import page_name, render_book
 from pipeline.errors import BadInputError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -114,6 +114,8 @@ def test_page_numbers_are_the_summaries(book):
 def test_pages_are_deterministic(book):
     out, result, _ = book
     again = render_book(result.families, result.runs, out)
+    # the index and one page per family, every one written by reproduce()
+    assert set(again) == {"index.html"} | {page_name(f) for f in FAMILIES}
     for name, html in again.items():
         assert (out / name).read_text(encoding="utf-8") == html, name
 

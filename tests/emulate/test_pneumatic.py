@@ -91,15 +91,28 @@ def test_same_seed_gives_identical_logs_and_another_seed_does_not():
     assert not np.array_equal(a.channel("position"), c.channel("position"))
 
 
+#: Measured on a 0.6 s pneu_sine_2hz_sensors run (seed of the catalogue), this effect only vs. all off:
+#: (largest chamber-pressure change [Pa], largest position change [m]).
+EFFECT_SIZE = {"heat_transfer_coefficient": (1570.0, 6.64e-5), "cd_falloff_fraction": (8407.0, 4.04e-4),
+               "spool_bandwidth_hz": (32205.0, 1.249e-3), "dither_amplitude": (3125.0, 1.25e-4),
+               "tube_length": (7738.0, 1.79e-4), "tube_loss_area": (5116.0, 3.20e-4),
+               "static_friction_excess": (4851.0, 6.02e-5), "piston_leak_area": (961.0, 4.51e-5),
+               "valve_null_leak_area": (2072.0, 8.95e-5), "mass_scatter": (2994.0, 6.81e-5),
+               "friction_scatter": (6861.0, 1.82e-4), "cd_scatter": (4358.0, 2.72e-4)}
+
+
 @pytest.mark.parametrize("effect", PneumaticTruthEffects.SWITCHES)
 def test_each_effect_switch_changes_the_truth(effect):
-    """Only this effect on vs. all off, same seed (same sensor noise): the true trajectory differs."""
+    """Only this effect on vs. all off, same seed (same sensor noise): the true trajectory differs by the
+    measured amount (within a factor 1.5: a switch wired to the wrong parameter or a changed model shows)."""
     exp = short("pneu_sine_2hz_sensors")
     off = pn.simulate(exp, PneumaticTruthEffects.none())
     on = pn.simulate(exp, PneumaticTruthEffects.only(effect))
     dp = max(np.max(np.abs(on.channel(f"truth/pressure_{c}") - off.channel(f"truth/pressure_{c}"))) for c in "ab")
     dx = np.max(np.abs(on.channel("truth/position") - off.channel("truth/position")))
-    assert dp > 100.0 or dx > 1e-5
+    dp_measured, dx_measured = EFFECT_SIZE[effect]
+    assert dp_measured / 1.5 < dp < 1.5 * dp_measured, dp
+    assert dx_measured / 1.5 < dx < 1.5 * dx_measured, dx
 
 
 def test_preroll_starts_from_a_static_equilibrium():

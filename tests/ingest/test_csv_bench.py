@@ -24,5 +24,7 @@ def test_benchmark_reports_figures_with_baselines(tmp_path):
     assert names[:2] == ["read_csv time", "read_log time (whole ingest)"]
     for figure in result["figures"]:
         assert figure["value"] > 0 and figure["baseline"] > 0
-        assert figure["ratio"] == figure["value"] / figure["baseline"]
+    # both timings are against the same pyarrow run; the memory figures against the decoded frame
+    assert result["figures"][0]["baseline"] == result["figures"][1]["baseline"]
+    assert all(f["baseline"] == 1200 * 9 * 8 for f in result["figures"] if f["unit"] == "B")
     assert result["memory"]["read_log"]["decoded_bytes"] == 1200 * 9 * 8  # 8 float64 columns + the time index

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 
 import numpy as np
@@ -15,7 +14,6 @@ from pipeline.ingest.inspect import format_inspection, inspect_log
 from pipeline.log import Log
 from pipeline.logformat import write_mcap
 
-HAVE_MCAP_READER = importlib.util.find_spec("pipeline.ingest.mcap_reader") is not None
 
 
 def _csv(tmp_path):
@@ -64,7 +62,6 @@ def test_format_inspection_text(tmp_path):
         assert fragment in text, fragment
 
 
-@pytest.mark.skipif(not HAVE_MCAP_READER, reason="pipeline.ingest.mcap_reader not available yet")
 def test_inspect_native_mcap(tmp_path):
     t = np.arange(500) / 500.0
     frame = pd.DataFrame({"position": np.sin(t), "pressure_b": 2e5 + t}, index=pd.Index(t, name="time"))

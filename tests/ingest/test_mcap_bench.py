@@ -24,7 +24,9 @@ def test_benchmark_structure_at_tiny_scale(tmp_path):
     assert any("peak memory" in n for n in names)
     for fig in result["figures"]:
         assert fig["value"] > 0 and fig["baseline"] > 0
-        assert np.isclose(fig["ratio"], fig["value"] / fig["baseline"])
+    # the memory figures are judged against the decoded frame: 300 samples x (8 channels + time) float64
+    memory = [f for f in result["figures"] if "peak memory" in f["name"]]
+    assert memory and all(f["baseline"] == 300 * 9 * 8 and f["unit"] == "B" for f in memory)
     text = format_benchmark(result)
     assert "record walk" in text and "ratio" in text
     # the generated files hold what they claim

@@ -4,7 +4,6 @@ a foreign MCAP through the example rig config, checksums, inputs never modified.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import os
 
@@ -17,8 +16,6 @@ from pipeline.ingest.errors import FileEmptyError, IngestError, MagicError, NotA
 from pipeline.log import Log
 from pipeline.logformat import write_csv, write_mcap
 
-HAVE_MCAP_READER = importlib.util.find_spec("pipeline.ingest.mcap_reader") is not None
-needs_mcap_reader = pytest.mark.skipif(not HAVE_MCAP_READER, reason="pipeline.ingest.mcap_reader not available yet")
 
 ATM = 101325.0
 START_NS = 1_750_000_000_987_654_321
@@ -56,7 +53,6 @@ def _assert_same_data(got: Log, want: Log) -> None:
 # ------------------------------------------------------------------ native files
 
 
-@needs_mcap_reader
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
 def test_native_mcap_needs_no_config(tmp_path, compression):
     log = _log()
@@ -84,7 +80,6 @@ def test_native_csv_needs_no_config_and_is_not_modified(tmp_path):
     assert got.metadata["source_file"] == str(path) and got.metadata["source_format"] == "csv"
 
 
-@needs_mcap_reader
 def test_truncated_native_mcap_is_flagged_not_raised(tmp_path):
     log = _log(3000)
     path = write_mcap(log, tmp_path / "full.mcap", compression="none", chunk_size=16 * 1024)
@@ -136,7 +131,6 @@ def _state_mcap(path, n: int = 200) -> dict[str, np.ndarray]:
     return fields
 
 
-@needs_mcap_reader
 def test_single_message_mcap_through_the_example_config(tmp_path):
     path = tmp_path / "state.mcap"
     fields = _state_mcap(path)
@@ -154,7 +148,6 @@ def test_single_message_mcap_through_the_example_config(tmp_path):
     assert log.metadata["sha256"] == before == _sha(path)
 
 
-@needs_mcap_reader
 def test_single_message_mcap_without_config_is_unknown(tmp_path):
     path = tmp_path / "state.mcap"
     _state_mcap(path, 20)
@@ -191,7 +184,6 @@ def test_unknown_extension_missing_file_folder_and_empty_file(tmp_path):
         read_log(empty)
 
 
-@needs_mcap_reader
 def test_mcap_extension_with_other_bytes_is_a_magic_error(tmp_path):
     path = tmp_path / "fake.mcap"
     path.write_text("time [s],position [m]\n0,1\n")
@@ -200,7 +192,6 @@ def test_mcap_extension_with_other_bytes_is_a_magic_error(tmp_path):
     assert "fake.mcap" in str(info.value)
 
 
-@needs_mcap_reader
 def test_mcap_magic_under_another_name_is_read_as_mcap(tmp_path):
     log = _log(50)
     path = write_mcap(log, tmp_path / "run.mcap")

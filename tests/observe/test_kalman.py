@@ -48,5 +48,6 @@ def test_ukf_chemofluidic_converges_on_a_short_nominal_run():
     late = t >= 0.5
     for est, true in ((pa, states[:, 2]), (pb, states[:, 3])):
         err = (est - true)[late]
-        print("ukf chemo late max", np.abs(err).max(), "rms", np.sqrt(np.mean(err ** 2)))
-        assert np.abs(err).max() < 10e3  # the pneumatic test's bound; 0.6 atm is the dissertation's
+        # measured: late max 2.57 / 1.65 kPa, RMS 0.47 / 0.40 kPa (chambers a / b)
+        assert np.abs(err).max() < 4e3
+        assert np.sqrt(np.mean(err ** 2)) < 0.8e3

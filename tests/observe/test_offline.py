@@ -166,8 +166,9 @@ def test_every_observer_runs_on_a_shipped_chemofluidic_dataset():
             ok = late & np.isfinite(measured)
             assert np.all(np.isfinite(est))
             rms = np.sqrt(np.mean((est - measured)[ok] ** 2))
-            print(name, "late rms", rms, "max", np.abs(est - measured)[ok].max(), "start", abs(est[0] - measured[0]))
-            assert rms < 0.5 * abs(est[0] - measured[0]), name
+            # measured: late RMS 17.3 (ukf a) to 29.3 kPa (force_error a), start error 299 kPa
+            assert rms < 35e3, (name, rms)
+            assert abs(est[0] - measured[0]) > 2.5e5
     # ukf_max_samples still applies on chemofluidic logs
     short = run_observers(log, rig, observers=("ukf",), ukf_max_samples=100)
     assert "ukf_max_samples" in short.skipped["ukf"]

@@ -12,7 +12,7 @@ from numba import njit
 
 from pipeline.log import Log
 from pipeline.physics.catalyst import catalyst_pack_step
-from pipeline.physics.chamber import energy_pressure_rate
+from pipeline.physics.chamber import HEAT_LOSS_RAMP, energy_pressure_rate, heat_loss_ramp  # noqa: F401
 from pipeline.physics.liquid import inlet_flow_coefficient
 from pipeline.physics.orifice import orifice_mass_flow
 from pipeline.physics.params import ChemofluidicRig
@@ -27,8 +27,6 @@ from .uncertainty import _column_correlation, _correlation, _least_squares, _par
 # Catalyst pack: vessel / held chamber / reservoir pressure model
 # --------------------------------------------------------------------------------------------
 
-#: Heat-loss ramp above atmospheric [Pa] (as the energy observer and the nominal plant).
-HEAT_LOSS_RAMP = 1000.0
 
 
 @njit(cache=True)
@@ -37,9 +35,7 @@ def _volume_rate(p, volume, volume_rate, h_cat, port_area, port_pressure, gamma,
     h_out = 0.0
     if port_area > 0.0:
         h_out = orifice_mass_flow(port_area, p, port_pressure, t_valve, gas_constant, gamma) * phi
-    ramp = (p - p_atm) / HEAT_LOSS_RAMP
-    ramp = 0.0 if ramp < 0.0 else (1.0 if ramp > 1.0 else ramp)
-    return energy_pressure_rate(p, volume, volume_rate, h_cat, h_out, q_loss * ramp, gamma)
+    return energy_pressure_rate(p, volume, volume_rate, h_cat, h_out, q_loss * heat_loss_ramp(p, p_atm), gamma)
 
 
 @njit(cache=True)
