@@ -23,6 +23,10 @@ class BadInputError(PipelineError):
     """The input (a log, a parameter file, an option) cannot be used."""
 
 
+class MissingChannelError(BadInputError):
+    """A channel required by the stage asked for is absent (ingest's class of the same name derives from it)."""
+
+
 class ParameterError(BadInputError):
     """A rig parameter file is missing, malformed or physically impossible."""
 

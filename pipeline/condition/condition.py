@@ -39,7 +39,7 @@ from pipeline.condition.derivatives import (
 )
 from pipeline.condition.errors import MethodError
 from pipeline.condition.resample import resample
-from pipeline.ingest.errors import MissingChannelError
+from pipeline.errors import MissingChannelError
 from pipeline.log import Log
 
 #: Channels this stage adds: name -> (SI unit, description).
@@ -85,8 +85,8 @@ def condition(log: Log, rate: float | None = None, derivative_method: str | None
                           f"got {derivative_method!r}")
     if derivative_method is not None and not log.has("position"):
         source = log.metadata.get("source_file")
-        raise MissingChannelError(source, "channel 'position' is required to estimate velocity and acceleration "
-                                          "(condition stage); pass derivative_method=None to only resample")
+        raise MissingChannelError(f"{source}: " * bool(source) + "channel 'position' is required to estimate velocity "
+                                  "and acceleration (condition stage); pass derivative_method=None to only resample")
     out = resample(log, rate, resample_method, methods=resample_methods)
     data = out.data
     if not keep_logged:

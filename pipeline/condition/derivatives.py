@@ -4,7 +4,7 @@
     H(s) = s/(s/w_c + 1) with a first-order roll-off at 50 Hz, velocity from the
     position and acceleration from that velocity, causal (Ch. III sec. 5,
     Ch. IV sec. 5).  The same discrete filter as the emulator's sensor model
-    (:func:`pipeline.emulate.sensors.analog_differentiator`, bilinear without
+    (:func:`pipeline.physics.sensors.analog_differentiator`, bilinear without
     prewarp), so emulated and logged signals agree sample for sample when fed
     the same input.  The rig differentiates the analog signal; this emulation
     differentiates the logged (quantised) one, which adds the ADC's
@@ -57,7 +57,7 @@ from pipeline.condition import savgol as _savgol
 from pipeline.condition.errors import MethodError, SamplingError
 from pipeline.condition.filters import contiguous_segments
 from pipeline.condition.spectrum import MIN_TUNING_SAMPLES, PositionSpectrum, position_spectrum, surrogate
-from pipeline.emulate.sensors import analog_differentiator
+from pipeline.physics.sensors import analog_differentiator
 
 #: Methods of :func:`estimate_derivatives`.
 DERIVATIVE_METHODS = ("auto", "savgol", "kalman")

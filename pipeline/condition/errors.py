@@ -1,7 +1,7 @@
 """Errors of the condition stage, all under :class:`ConditionError` (a ``BadInputError``).
 
-A missing channel is :class:`pipeline.ingest.errors.MissingChannelError`, the
-same class ingest uses for "a required channel missing for the stage asked for".
+A missing channel is :class:`pipeline.errors.MissingChannelError`, the base of
+ingest's class for "a required channel missing for the stage asked for".
 """
 
 from __future__ import annotations

@@ -14,7 +14,8 @@ import math
 import numpy as np
 
 from pipeline.log import Log
-from pipeline.observe.audit import ATMOSPHERE, first_entry  # noqa: F401 (ATMOSPHERE re-exported)
+# re-exported: the emulator's callers and tests import them from here
+from pipeline.observe.audit import ATMOSPHERE, first_entry, observer_error_after_convergence  # noqa: F401
 
 
 
@@ -25,28 +26,6 @@ def convergence_time(time: np.ndarray, error: np.ndarray, band: float) -> float:
     """
     return first_entry(np.asarray(time, dtype=float), np.abs(np.asarray(error, dtype=float)) - band,
                        hold=math.inf, interpolate=False)
-
-
-def observer_error_after_convergence(time, estimate, truth, band: float = 0.1 * ATMOSPHERE,
-                                     settle: float = 0.5) -> dict[str, float]:
-    """Max and RMS |estimate - truth| [Pa] once converged, and the convergence time [s].
-
-    Convergence is the first entry into ``band`` (0.1 atm by default); the
-    error statistics are taken from that time, or from ``settle`` seconds if it
-    is later (a start transient inside the band is not "after convergence").
-    """
-    err = np.asarray(estimate) - np.asarray(truth)
-    # first sample inside the band: pipeline.observe.audit.first_entry without hold or interpolation
-    t_conv = first_entry(np.asarray(time, dtype=float), np.abs(err) - band, hold=0.0, interpolate=False)
-    start = max(t_conv, float(time[0]) + settle) if math.isfinite(t_conv) else np.inf
-    sel = time >= start
-    if not np.any(sel):
-        return {"convergence_time": t_conv, "max_error": float("nan"), "rms_error": float("nan"),
-                "max_positive_error": float("nan"), "max_negative_error": float("nan")}
-    e = err[sel]
-    return {"convergence_time": t_conv, "max_error": float(np.max(np.abs(e))),
-            "rms_error": float(np.sqrt(np.mean(e * e))),
-            "max_positive_error": float(np.max(e)), "max_negative_error": float(np.min(e))}
 
 
 def quicklook(log: Log, settle: float = 1.0) -> dict[str, float]:

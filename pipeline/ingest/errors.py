@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline import errors as _base
 from pipeline.errors import BadInputError
 
 
@@ -40,7 +41,7 @@ class UnknownTopicError(IngestError):
     """A topic / column that neither our layout nor the rig config maps to a channel."""
 
 
-class MissingChannelError(IngestError):
+class MissingChannelError(IngestError, _base.MissingChannelError):
     """A channel required by the stage asked for is absent."""
 
 

@@ -139,6 +139,29 @@ def convergence_time(time, estimate, reference, band: float = ABSOLUTE_BAND,
     return t_c - float(t[0]) if math.isfinite(t_c) else math.nan
 
 
+def observer_error_after_convergence(time, estimate, truth, band: float = ABSOLUTE_BAND,
+                                     settle: float = 0.5) -> dict[str, float]:
+    """Max and RMS |estimate - truth| [Pa] once converged, and the convergence time [s].
+
+    The emulator's quick-look and the identification's before/after rule (not
+    :func:`audit_chamber`'s).  Convergence is the first entry into ``band`` (0.1 atm by default); the
+    error statistics are taken from that time, or from ``settle`` seconds if it
+    is later (a start transient inside the band is not "after convergence").
+    """
+    err = np.asarray(estimate) - np.asarray(truth)
+    # first sample inside the band: first_entry without hold or interpolation
+    t_conv = first_entry(np.asarray(time, dtype=float), np.abs(err) - band, hold=0.0, interpolate=False)
+    start = max(t_conv, float(time[0]) + settle) if math.isfinite(t_conv) else np.inf
+    sel = time >= start
+    if not np.any(sel):
+        return {"convergence_time": t_conv, "max_error": float("nan"), "rms_error": float("nan"),
+                "max_positive_error": float("nan"), "max_negative_error": float("nan")}
+    e = err[sel]
+    return {"convergence_time": t_conv, "max_error": float(np.max(np.abs(e))),
+            "rms_error": float(np.sqrt(np.mean(e * e))),
+            "max_positive_error": float(np.max(e)), "max_negative_error": float(np.min(e))}
+
+
 def error_statistics(error: np.ndarray) -> dict[str, float]:
     """max |e|, RMS, most positive and most negative e [Pa] of the finite samples (NaN if none)."""
     e = np.asarray(error, dtype=float)

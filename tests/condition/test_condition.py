@@ -8,7 +8,7 @@ import pytest
 
 from pipeline.condition import CONDITION_CHANNELS, MethodError, condition
 from pipeline.emulate.sensors import PositionSensor, quantise
-from pipeline.ingest.errors import MissingChannelError
+from pipeline.errors import MissingChannelError
 from pipeline.log import Log
 
 DT = 1e-3

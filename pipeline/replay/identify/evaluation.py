@@ -34,7 +34,7 @@ def _observer_errors(log: Log, rig, velocity: str, initial_pressure, settle: flo
     "force_error") -> {"truth": ..., "measured": ...}; the energy observer's
     numbers are also at the top level (``"truth"``, ``"measured"``).
     """
-    from pipeline.emulate.quicklook import observer_error_after_convergence
+    from pipeline.observe.audit import observer_error_after_convergence
     from pipeline.observe import (energy_observer_chemofluidic, energy_observer_pneumatic,
                                   force_error_observer_pneumatic)
 
