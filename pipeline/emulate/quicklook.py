@@ -9,44 +9,23 @@ emulated log has it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pipeline.log import Log
+# re-exported: the emulator's callers and tests import them from here
+from pipeline.observe.audit import ATMOSPHERE, first_entry, observer_error_after_convergence  # noqa: F401
 
-#: One standard atmosphere [Pa]; the dissertation states observer errors in atm.
-ATMOSPHERE = 101325.0
 
 
 def convergence_time(time: np.ndarray, error: np.ndarray, band: float) -> float:
-    """First time after which |error| stays within ``band`` [same unit] to the end; NaN if never."""
-    outside = np.flatnonzero(np.abs(error) > band)
-    if outside.size == 0:
-        return float(time[0])
-    if outside[-1] == len(error) - 1:
-        return float("nan")
-    return float(time[outside[-1] + 1])
+    """First time after which |error| stays within ``band`` [same unit] to the end; NaN if never.
 
-
-def observer_error_after_convergence(time, estimate, truth, band: float = 0.1 * ATMOSPHERE,
-                                     settle: float = 0.5) -> dict[str, float]:
-    """Max and RMS |estimate - truth| [Pa] once converged, and the convergence time [s].
-
-    Convergence is the first entry into ``band`` (0.1 atm by default); the
-    error statistics are taken from that time, or from ``settle`` seconds if it
-    is later (a start transient inside the band is not "after convergence").
+    :func:`pipeline.observe.audit.first_entry` with an infinite hold, no interpolation.
     """
-    err = np.asarray(estimate) - np.asarray(truth)
-    inside = np.flatnonzero(np.abs(err) <= band)
-    t_conv = float(time[inside[0]]) if inside.size else float("nan")
-    start = max(t_conv, float(time[0]) + settle) if inside.size else np.inf
-    sel = time >= start
-    if not np.any(sel):
-        return {"convergence_time": t_conv, "max_error": float("nan"), "rms_error": float("nan"),
-                "max_positive_error": float("nan"), "max_negative_error": float("nan")}
-    e = err[sel]
-    return {"convergence_time": t_conv, "max_error": float(np.max(np.abs(e))),
-            "rms_error": float(np.sqrt(np.mean(e * e))),
-            "max_positive_error": float(np.max(e)), "max_negative_error": float(np.min(e))}
+    return first_entry(np.asarray(time, dtype=float), np.abs(np.asarray(error, dtype=float)) - band,
+                       hold=math.inf, interpolate=False)
 
 
 def quicklook(log: Log, settle: float = 1.0) -> dict[str, float]:

@@ -25,7 +25,8 @@ Convergence time (:func:`convergence_time`)
     With ``hold=0`` and without interpolation this is the first-entry rule of
     :func:`pipeline.emulate.quicklook.observer_error_after_convergence`
     (the quick-look's other helper, ``quicklook.convergence_time``, is the
-    stricter "inside until the end" rule, which this module does not use).
+    stricter "inside until the end" rule, ``hold`` infinite): all three are
+    :func:`first_entry`.
     Two bands: 0.1 atm absolute (:data:`ABSOLUTE_BAND`) and 10% of the
     reference's magnitude (|e| <= 0.1 |reference|, :data:`RELATIVE_BAND`).
 
@@ -89,10 +90,15 @@ def _as_arrays(time, *arrays) -> tuple[np.ndarray, ...]:
     return tuple(out)
 
 
-def _first_entry(time: np.ndarray, excess: np.ndarray, hold: float) -> float:
-    """Interpolated time where ``excess`` (|e| - band, <= 0 inside) first goes <= 0 and stays so for ``hold``.
+def first_entry(time: np.ndarray, excess: np.ndarray, hold: float = DEFAULT_HOLD, interpolate: bool = True) -> float:
+    """Time where ``excess`` (|e| - band, <= 0 inside) first goes <= 0 and stays so for ``hold`` [s].
 
-    NaN samples count as outside.  Returns NaN if no such entry exists.
+    The one convergence rule of the package (module docstring): :func:`convergence_time`
+    uses it with the hold and the interpolated crossing; the emulator's quick-look
+    (:mod:`pipeline.emulate.quicklook`) with ``hold=0`` (first sample inside) and
+    ``hold=inf`` (inside until the end), without interpolation.  A run of samples
+    inside that reaches the end of the log holds whatever ``hold`` is.  NaN samples
+    count as outside.  Returns the absolute time, NaN if no such entry exists.
     """
     inside = excess <= 0.0  # NaN -> False
     if not inside.any():
@@ -106,8 +112,8 @@ def _first_entry(time: np.ndarray, excess: np.ndarray, hold: float) -> float:
         last = e - 1
         # the run holds if it lasts hold seconds, or runs to the end of the log
         if e == n or time[last] - time[s] >= hold:
-            if s == 0:
-                return float(time[0])
+            if s == 0 or not interpolate:
+                return float(time[s])
             # linear crossing between sample s-1 (outside) and s (inside)
             a, b = excess[s - 1], excess[s]
             if np.isfinite(a) and a > b:
@@ -129,8 +135,31 @@ def convergence_time(time, estimate, reference, band: float = ABSOLUTE_BAND,
         raise BadInputError(f"band must be > 0 and hold >= 0, got {band!r}, {hold!r}")
     err = np.abs(est - ref)
     limit = band * np.abs(ref) if relative else band
-    t_c = _first_entry(t, err - limit, hold)
+    t_c = first_entry(t, err - limit, hold)
     return t_c - float(t[0]) if math.isfinite(t_c) else math.nan
+
+
+def observer_error_after_convergence(time, estimate, truth, band: float = ABSOLUTE_BAND,
+                                     settle: float = 0.5) -> dict[str, float]:
+    """Max and RMS |estimate - truth| [Pa] once converged, and the convergence time [s].
+
+    The emulator's quick-look and the identification's before/after rule (not
+    :func:`audit_chamber`'s).  Convergence is the first entry into ``band`` (0.1 atm by default); the
+    error statistics are taken from that time, or from ``settle`` seconds if it
+    is later (a start transient inside the band is not "after convergence").
+    """
+    err = np.asarray(estimate) - np.asarray(truth)
+    # first sample inside the band: first_entry without hold or interpolation
+    t_conv = first_entry(np.asarray(time, dtype=float), np.abs(err) - band, hold=0.0, interpolate=False)
+    start = max(t_conv, float(time[0]) + settle) if math.isfinite(t_conv) else np.inf
+    sel = time >= start
+    if not np.any(sel):
+        return {"convergence_time": t_conv, "max_error": float("nan"), "rms_error": float("nan"),
+                "max_positive_error": float("nan"), "max_negative_error": float("nan")}
+    e = err[sel]
+    return {"convergence_time": t_conv, "max_error": float(np.max(np.abs(e))),
+            "rms_error": float(np.sqrt(np.mean(e * e))),
+            "max_positive_error": float(np.max(e)), "max_negative_error": float(np.min(e))}
 
 
 def error_statistics(error: np.ndarray) -> dict[str, float]:
