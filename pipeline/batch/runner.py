@@ -254,14 +254,11 @@ def _install(tmp: Path, run_dir: Path, tmp_root: Path) -> None:
 
 
 def _run_log_kwargs(run_options: dict[str, Any]) -> dict[str, Any]:
-    """The ``run_log`` keyword arguments of a batch (``report`` only where run_log takes it)."""
-    import inspect
-
-    from pipeline.run import run_log
-
+    """The ``run_log`` keyword arguments (:class:`pipeline.options.RunOptions` names) of a batch."""
     kwargs = {k: run_options.get(k) for k in ("params", "config", "criteria")}
-    if "report" in inspect.signature(run_log).parameters:
-        kwargs["report"] = bool(run_options.get("report", True))
+    kwargs["report"] = bool(run_options.get("report", True))
+    if run_options.get("chunk_seconds") is not None:
+        kwargs["chunk_seconds"] = float(run_options["chunk_seconds"])
     return kwargs
 
 

@@ -28,7 +28,10 @@ AREAS: dict[str, tuple[str, str]] = {
     "report": ("pipeline.bench.report", "run_report_benchmark"),
     "book": ("pipeline.bench.report", "run_book_benchmark"),
     "batch": ("pipeline.bench.batch", "run_batch_benchmark"),
+    "scaling": ("pipeline.bench.scaling", "run_scaling_benchmark"),
 }
+#: Areas that take tens of minutes (long logs): run only when named, not by a bare ``bench``.
+LONG_AREAS = ("scaling", "labday")
 
 
 def available_areas() -> list[str]:
@@ -48,7 +51,7 @@ def run_suite(workdir: str | Path, areas: list[str] | None = None, scale: float 
     """Run the named (or all available) areas; returns one JSON-able result."""
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
-    chosen = areas or available_areas()
+    chosen = areas or [a for a in available_areas() if a not in LONG_AREAS]
     results: dict[str, Any] = {}
     for area in chosen:
         module_name, func_name = AREAS[area]

@@ -57,7 +57,7 @@ LOGGED_DERIVATIVES = ("velocity", "acceleration")
 def condition(log: Log, rate: float | None = None, derivative_method: str | None = "auto",
               keep_logged: bool = True, *, resample_method: str = "linear",
               resample_methods: Mapping[str, str] | None = None,
-              differentiator_cutoff_hz: float = 50.0) -> Log:
+              differentiator_cutoff_hz: float = 50.0, derivative_estimator=None) -> Log:
     """Resample ``log`` to a uniform grid and add velocity and acceleration estimated from ``position``.
 
     Args:
@@ -70,6 +70,8 @@ def condition(log: Log, rate: float | None = None, derivative_method: str | None
             them so later stages see only the conditioned ones.
         resample_method, resample_methods: see :func:`pipeline.condition.resample.resample`.
         differentiator_cutoff_hz: roll-off of the emulated analog differentiator.
+        derivative_estimator: replaces :func:`estimate_derivatives` (same signature and result),
+            e.g. the chunked one of :mod:`pipeline.chunked`; None = the whole-segment estimate.
 
     Returns:
         A new Log: same metadata, warnings and completeness, plus
@@ -106,7 +108,8 @@ def condition(log: Log, rate: float | None = None, derivative_method: str | None
         time = out.time
         position = out.channel("position")
         dt = 1.0 / float(condition_record["resample"]["rate_hz"])
-        velocity, acceleration, info = estimate_derivatives(time, position, derivative_method)
+        estimator = estimate_derivatives if derivative_estimator is None else derivative_estimator
+        velocity, acceleration, info = estimator(time, position, derivative_method)
         v_analog, a_analog = analog_differentiator_emulation(position, dt, differentiator_cutoff_hz)
         data = data.assign(**{
             "condition/velocity": velocity,

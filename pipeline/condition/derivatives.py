@@ -167,16 +167,22 @@ def _tune(y: np.ndarray, spectrum: PositionSpectrum, method: str, kalman_order: 
     for d, truth in ((1, sv), (2, sa)):
         kt = _kalman_tuning(y, spectrum, d, kalman_order, kalman_tuning)
         st = _savgol_tuning(spectrum, d)
-        states = _kalman.rts_smooth(np.column_stack((y, noisy)), spectrum.sample_time, kt.cutoff_hz,
-                                    spectrum.noise_std, kalman_order)
-        k_rms = float(np.sqrt(np.mean((states[:, 1, d] - truth) ** 2)))
+        if y.size == noisy.size:  # one smoother run for the data and the surrogate
+            states = _kalman.rts_smooth(np.column_stack((y, noisy)), spectrum.sample_time, kt.cutoff_hz,
+                                        spectrum.noise_std, kalman_order)
+            on_data, on_surrogate = states[:, 0, d], states[:, 1, d]
+        else:  # a long record: the surrogate has the (bounded) length of the Welch spectrum
+            on_surrogate = _kalman.rts_smooth(noisy, spectrum.sample_time, kt.cutoff_hz, spectrum.noise_std,
+                                              kalman_order)[:, d]
+            on_data = None
+        k_rms = float(np.sqrt(np.mean((on_surrogate - truth) ** 2)))
         s_est = _savgol.savgol_apply(noisy, spectrum.sample_time, st.half_width, st.savgol_order, d)
         s_rms = float(np.sqrt(np.mean((s_est - truth) ** 2)))
         chosen = st if s_rms < k_rms else kt
         chosen.info = dict(chosen.info, surrogate_rms={"kalman": k_rms, "savgol": s_rms})
         tunings.append(chosen)
-        if chosen is kt:
-            done[d] = states[:, 0, d]
+        if chosen is kt and on_data is not None:
+            done[d] = on_data
     return tunings, done
 
 

@@ -35,6 +35,19 @@ sensor model of :mod:`pipeline.emulate.sensors`).
   Wiener filter would pass little of it anyway (it passes a bin in
   proportion to S/(S + N0)).
 
+Long records (more than ``MAX_SPECTRUM_SAMPLES``, about 131 s at 1 kHz): the
+periodogram above is replaced by Welch's average of periodograms of segments
+of ``MAX_SPECTRUM_SAMPLES`` (each minus its own least-squares line, Hann
+window, 50% overlap), and the spectrum describes a record of that length
+(``n_samples = MAX_SPECTRUM_SAMPLES``).  The tuning's cost then stays bounded
+(the number of signal bins no longer grows with the log: every risk
+evaluation of the search is O(bins x window)), and the averaged bins are
+less variable, so the threshold above is conservative for them; the floor is
+their median divided by the median of a mean of K exponential bins
+(``Gamma(K)/K``, K segments) instead of ln 2.  The
+windows searched are at most 8 s long, well inside one segment.  Shorter
+records (every shipped dataset) keep the single periodogram.
+
 The same spectrum gives an estimate of the mean-square error of any linear,
 shift-invariant derivative estimator with frequency response ``G`` (risk):
 ``(2/N) sum_signal |G_k - (i w_k)^d|^2 S_k + N0 * noise_gain``, where
@@ -48,6 +61,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 
 from pipeline.condition.errors import SamplingError
 
@@ -60,6 +74,9 @@ NOISE_BAND_START = 0.25
 
 #: Added to ln(M) in the signal-bin threshold (expected false signal bins per spectrum: exp(-7)).
 THRESHOLD_MARGIN = 7.0
+
+#: Longest record with a single periodogram; longer ones average Welch segments of this length (2**17).
+MAX_SPECTRUM_SAMPLES = 1 << 17
 
 
 @dataclass(frozen=True)
@@ -119,25 +136,55 @@ def surrogate(spectrum: PositionSpectrum, rng: np.random.Generator) -> tuple[np.
     return (np.fft.irfft(coef, n), np.fft.irfft(coef * w, n), np.fft.irfft(coef * w * w, n))
 
 
-def position_spectrum(position: np.ndarray, sample_time: float) -> PositionSpectrum:
-    """Periodogram, noise floor and signal bins of a uniformly sampled, finite segment."""
+def _tapered_power(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hann-tapered periodogram of ``y`` minus its least-squares line (module docstring)."""
+    n = y.size
+    kc = np.arange(n, dtype=float) - 0.5 * (n - 1)
+    slope = float(np.dot(kc, y) / np.dot(kc, kc))
+    detrended = y - y.mean() - slope * kc
+    window = np.hanning(n)
+    return np.abs(np.fft.rfft(detrended * window)) ** 2 / float(np.dot(window, window)), detrended
+
+
+def _welch_power(y: np.ndarray, length: int) -> tuple[np.ndarray, float, int]:
+    """Mean tapered periodogram over segments of ``length`` with 50% overlap, the mean detrended power, the count."""
+    step = length // 2
+    starts = list(range(0, y.size - length + 1, step))
+    if starts[-1] + length < y.size:
+        starts.append(y.size - length)  # the last samples count too
+    total = np.zeros(length // 2 + 1)
+    var = 0.0
+    for a in starts:
+        p, d = _tapered_power(y[a:a + length])
+        total += p
+        var += float(np.mean(d**2))
+    return total / len(starts), var / len(starts), len(starts)
+
+
+def position_spectrum(position: np.ndarray, sample_time: float,
+                      max_samples: int = MAX_SPECTRUM_SAMPLES) -> PositionSpectrum:
+    """Periodogram (Welch average above ``max_samples``), noise floor and signal bins of a finite segment."""
     y = np.asarray(position, dtype=float)
     n = y.size
     if n < 8:
         raise SamplingError(f"a spectrum needs at least 8 samples, got {n}")
     if not np.all(np.isfinite(y)):
         raise SamplingError("position_spectrum: the segment has non-finite samples (split at gaps first)")
-    k = np.arange(n, dtype=float)
-    kc = k - 0.5 * (n - 1)
-    slope = float(np.dot(kc, y) / np.dot(kc, kc))
-    detrended = y - y.mean() - slope * kc
-    window = np.hanning(n)
-    power = np.abs(np.fft.rfft(detrended * window)) ** 2 / float(np.dot(window, window))
+    if n > max_samples:
+        n = int(max_samples)
+        power, variance, count = _welch_power(y, n)
+        # a mean of `count` exponential bins is Gamma(count)/count: its median, not ln 2, per unit mean
+        # (the 50%-overlapped Hann segments are nearly independent: correlation of their powers ~0.03)
+        median_per_mean = float(stats.gamma(count).median()) / count
+    else:
+        power, detrended = _tapered_power(y)
+        variance = float(np.mean(detrended**2))
+        median_per_mean = math.log(2.0)
     freq = np.fft.rfftfreq(n, sample_time)
     upper = freq >= NOISE_BAND_START / sample_time
-    n0 = float(np.median(power[upper])) / math.log(2.0)
+    n0 = float(np.median(power[upper])) / median_per_mean
     # Exactly noise-free (or constant) data: keep a floor far below the signal so the tuning stays defined.
-    n0 = max(n0, 1e-24 * float(np.mean(detrended**2)) + 1e-300)
+    n0 = max(n0, 1e-24 * variance + 1e-300)
     threshold = math.log(power.size) + THRESHOLD_MARGIN
     sig = np.flatnonzero(power > threshold * n0)
     sig = sig[sig > 0]  # the DC bin carries the trend, which every estimator here passes exactly

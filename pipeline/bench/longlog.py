@@ -1,0 +1,96 @@
+"""Long benchmark logs built by tiling one emulated segment on a continuous time axis.
+
+Emulating an hour of the 1 kHz rig takes ~10 min here, so long logs are built
+from one short emulated run:
+
+1. the emulator runs ``experiment`` (catalogue name) for ``SEGMENT_SECONDS``;
+2. the first ``SKIP_SECONDS`` (start-up transient: observers and controller
+   from rest) are dropped, and the rest is cut to a whole number of reference
+   periods, so that the end of one tile meets the start of the next at the same
+   reference phase (the position, pressures and controller states are then
+   continuous up to the small cycle-to-cycle differences of a settled loop);
+3. the tile is repeated on one uniform time axis ``t = i / rate``
+   (``i = 0 .. n-1``), every channel by ``numpy.tile``: no gap, no repeated
+   stamp, the sensor noise repeats with the tile's period (tens of seconds,
+   far longer than any filter's memory);
+4. the metadata are the segment's with ``duration`` replaced, ``tracking_start``
+   set to 0 (the start-up was cut) and a ``tiled_from`` note.
+
+The file is the native MCAP layout written by
+:func:`pipeline.run.write_derived_mcap` (no topic prefix), cached under a name
+carrying the experiment, the duration and the software version.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import __version__
+
+#: Length of the emulated segment [s].
+SEGMENT_SECONDS = 70.0
+#: Start-up cut from the segment [s].
+SKIP_SECONDS = 10.0
+
+
+def _segment(experiment: str, folder: Path):
+    """The emulated segment (cached as an ``.npz`` beside the logs): (time, columns, metadata, warnings)."""
+    from pipeline.emulate.catalogue import find, simulate
+
+    cache = folder / f"segment_{experiment}_{SEGMENT_SECONDS:g}s_v{__version__}.npz"
+    if cache.is_file():
+        with np.load(cache, allow_pickle=False) as z:
+            meta = json.loads(str(z["__metadata__"]))
+            cols = {k: z[k] for k in z.files if not k.startswith("__")}
+        return cols.pop("time"), cols, meta["metadata"], meta["warnings"]
+    exp = dataclasses.replace(find(experiment), duration=SEGMENT_SECONDS)
+    log = simulate(exp)
+    cols = {c: log.data[c].to_numpy(dtype=float) for c in log.data.columns}
+    meta = {"metadata": {k: v for k, v in log.metadata.items() if isinstance(v, (str, int, float, bool))},
+            "warnings": list(log.warnings)}
+    np.savez(cache, time=log.time, __metadata__=json.dumps(meta), **cols)
+    return log.time, cols, meta["metadata"], meta["warnings"]
+
+
+def tile_bounds(time: np.ndarray, period: float | None) -> tuple[int, int]:
+    """First and end sample of the tile: after ``SKIP_SECONDS``, a whole number of ``period`` long."""
+    t0 = float(time[0]) + SKIP_SECONDS
+    a = int(np.searchsorted(time, t0))
+    dt = float(np.median(np.diff(time)))
+    length = float(time[-1]) - float(time[a])
+    if period and period > 0:
+        length = period * np.floor(length / period)
+    return a, a + int(round(length / dt))
+
+
+def tiled_log(workdir: str | os.PathLike, experiment: str, duration: float) -> tuple[Path, float]:
+    """(path of the cached tiled log of ``duration`` seconds, seconds spent building it now; 0 if cached)."""
+    from pipeline.run import write_derived_mcap
+
+    folder = Path(workdir)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"tiled_{experiment}_{duration:g}s_v{__version__}.mcap"
+    if path.is_file():
+        return path, 0.0
+    start = time.perf_counter()
+    t, cols, meta, warnings = _segment(experiment, folder)
+    freq = float(meta.get("frequency") or 0.0)
+    a, b = tile_bounds(t, 1.0 / freq if freq > 0 else None)
+    dt = float(np.median(np.diff(t)))
+    n = int(round(duration / dt)) + 1
+    reps = -(-n // (b - a))
+    columns = {c: np.tile(v[a:b], reps)[:n] for c, v in cols.items()}
+    meta = dict(meta, duration=float(duration), tracking_start=0.0,
+                tiled_from=f"{experiment} {SEGMENT_SECONDS:g} s emulated, samples {a}..{b} repeated")
+    write_derived_mcap(columns, np.arange(n) * dt, path, meta, prefix="", format_name="pipeline-native-mcap",
+                       warnings=warnings, completeness="complete")
+    return path, time.perf_counter() - start
+
+
+__all__ = ["tiled_log", "tile_bounds", "SEGMENT_SECONDS", "SKIP_SECONDS"]

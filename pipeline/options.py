@@ -1,0 +1,110 @@
+"""The options of one log's audit, in one place (``run``, and later ``identify`` and ``batch``).
+
+:class:`RunOptions` replaces the fifteen keyword arguments :func:`pipeline.run.run_log`
+used to take; ``run_log(path, out, **kwargs)`` still accepts them by name and builds
+one.  :meth:`RunOptions.check` rejects a bad value before any work, for every log kind
+(not only the kinds that use the option).  :meth:`RunOptions.summary_record` is the
+``options`` block of summary.json (docs/SUMMARY_SCHEMA.md); options that only change
+how the work is scheduled (``chunk_seconds``, ``progress``) are not in it, since they
+do not change a result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+from pipeline.errors import BadInputError
+from pipeline.observe.offline import (DEFAULT_INITIAL_PRESSURE, DERIVATIVE_SOURCES, OBSERVERS, UKF_MAX_SAMPLES,
+                                      VALVE_SOURCES)
+from pipeline.replay.tracking import DEFAULT_SETTLE
+
+#: Zero-lag derivative methods of the condition stage.
+DERIVATIVE_METHODS = ("auto", "savgol", "kalman")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How one log is audited.
+
+    Attributes:
+        params: rig parameter file (``load_rig``; an override file with ``base = ...``, e.g. one
+            written by the identification stage) used by the observers and the replay instead of
+            the rig named in the log.
+        config: ingest rig config for foreign log layouts (``read_log(path, config)``).
+        criteria: thresholds: None (the dissertation's claims), a TOML file with ``[criteria]``,
+            a mapping or a :class:`~pipeline.criteria.CriteriaConfig`.
+        derivatives: ``"estimated"`` (condition stage's zero-lag) or ``"logged"`` (analog channels).
+        initial_pressure: observers' start [Pa] (scalar, pair, or None = the rig's atmosphere).
+        partner: the sensors/observer partner log (default: found by name next to the input).
+        valve_source: ``"auto"``, ``"valve_area"`` or ``"spool_position"``.
+        observers: which offline observers to run.
+        ukf_max_samples: longest log the UKF runs on (None: always).
+        derivative_method: the condition stage's zero-lag method (``auto``, ``savgol``, ``kalman``).
+        settle: seconds at the start excluded from the tracking metrics.
+        write_mcap: False skips ``derived.mcap``.
+        report: False skips ``report.html``.
+        chunk_seconds: None processes the log whole; a number processes it in time chunks of
+            that length (bounded memory, :mod:`pipeline.chunked`).
+        progress: a tqdm bar per stage on stderr (``None``: only when stderr is a terminal).
+    """
+
+    params: str | os.PathLike | None = None
+    config: Any = None
+    criteria: Any = None
+    derivatives: str = "estimated"
+    initial_pressure: Any = DEFAULT_INITIAL_PRESSURE
+    partner: str | os.PathLike | None = None
+    valve_source: str = "auto"
+    observers: tuple[str, ...] = OBSERVERS
+    ukf_max_samples: int | None = UKF_MAX_SAMPLES
+    derivative_method: str = "auto"
+    settle: float = DEFAULT_SETTLE
+    write_mcap: bool = True
+    report: bool = True
+    chunk_seconds: float | None = None
+    progress: bool | None = False
+
+    @classmethod
+    def from_kwargs(cls, base: RunOptions | None = None, **kwargs: Any) -> RunOptions:
+        """``base`` (or the defaults) with ``kwargs`` replaced; an unknown name is a BadInputError."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(kwargs) - names)
+        if unknown:
+            raise BadInputError(f"unknown run option(s) {unknown}; known: {sorted(names)}")
+        return dataclasses.replace(base or cls(), **kwargs)
+
+    def check(self) -> None:
+        """Reject bad options before any work (every log kind, not only those that use them)."""
+        if self.derivatives not in DERIVATIVE_SOURCES:
+            raise BadInputError(f"derivatives must be one of {DERIVATIVE_SOURCES}, got {self.derivatives!r}")
+        if self.valve_source not in VALVE_SOURCES:
+            raise BadInputError(f"valve_source must be one of {VALVE_SOURCES}, got {self.valve_source!r}")
+        bad = sorted(set(self.observers) - set(OBSERVERS))
+        if bad:
+            raise BadInputError(f"unknown observers {bad}; choose from {OBSERVERS}")
+        u = self.ukf_max_samples
+        if u is not None and (not isinstance(u, int) or u < 0):
+            raise BadInputError(f"ukf_max_samples must be None or an int >= 0, got {u!r}")
+        if self.derivative_method not in DERIVATIVE_METHODS:
+            raise BadInputError(f"derivative_method must be auto, savgol or kalman, got {self.derivative_method!r}")
+        s = self.settle
+        if not (isinstance(s, (int, float)) and math.isfinite(s) and s >= 0.0):
+            raise BadInputError(f"settle must be a finite number of seconds >= 0, got {s!r}")
+        c = self.chunk_seconds
+        if c is not None and not (isinstance(c, (int, float)) and math.isfinite(c) and c > 0.0):
+            raise BadInputError(f"chunk_seconds must be None or a finite number of seconds > 0, got {c!r}")
+
+    def summary_record(self) -> dict[str, Any]:
+        """The ``options`` block of summary.json."""
+        return {"derivatives": self.derivatives, "initial_pressure": self.initial_pressure,
+                "valve_source": self.valve_source, "observers": list(self.observers),
+                "ukf_max_samples": self.ukf_max_samples, "derivative_method": self.derivative_method,
+                "settle": self.settle, "partner": str(self.partner) if self.partner is not None else None,
+                "params": str(self.params) if self.params is not None else None}
+
+
+__all__ = ["RunOptions", "DERIVATIVE_METHODS"]
