@@ -257,16 +257,20 @@ class Stages:
 
 
 class _Clock:
-    """Wall seconds per stage, in the order the stages ran."""
+    """Wall seconds per stage, in the order the stages ran, and the stage progress bar."""
 
-    def __init__(self, timings: dict[str, float]) -> None:
+    def __init__(self, timings: dict[str, float], progress: bool | None) -> None:
+        from pipeline.progress import StageBar
+
         self.timings = timings
         self.last = _time.perf_counter()
+        self.bar = StageBar(5, progress)  # condition, observe, audit, replay, tracking
 
     def lap(self, name: str) -> None:
         now = _time.perf_counter()
         self.timings[name] = now - self.last
         self.last = now
+        self.bar.done(name, self.timings[name])
 
 
 def _observe(cond: Log, rig: Rig, kind: str, options: RunOptions, metrics: dict[str, Any],
@@ -334,7 +338,7 @@ def analyse(log: Log, rig: Rig, options: RunOptions | None = None, *, rig_info: 
     stages = stages or Stages()
     crit = load_criteria(options.criteria)
     timings = {} if timings is None else timings
-    clock = _Clock(timings)
+    clock = _Clock(timings, options.progress)
     src = Path(source if source is not None else log.metadata["source_file"])
     if rig_info is None:
         rig_info = rig_info_for(rig, options.params, log.metadata.get("rig"))
@@ -356,6 +360,7 @@ def analyse(log: Log, rig: Rig, options: RunOptions | None = None, *, rig_info: 
     clock.lap("replay")
     _track(src, cond, settings, options, metrics)
     clock.lap("tracking")
+    clock.bar.close()
     context = {"rig_kind": rig_info["kind"], "kind": kind, "settings": settings}
     entries = evaluate(clean_json(metrics), context, crit)
     return Analysis(src, cond, rig, rig_info, options, crit, kind, settings, warnings, metrics, derived, entries,

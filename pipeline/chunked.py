@@ -7,7 +7,7 @@ whole-log ones to a stated tolerance (tests/test_chunked.py):
 - **derivatives** (:func:`estimate_derivatives_chunked`): tuned exactly as the
   whole-log estimate (:func:`pipeline.condition.derivatives.estimate_derivatives`:
   the same spectrum of the longest segment, a Welch average of bounded length
-  above 131 s, :mod:`pipeline.condition.spectrum`), then applied chunk by chunk,
+  above 33 s, :mod:`pipeline.condition.spectrum`), then applied chunk by chunk,
   each chunk extended on both sides by the filter's reach and the extension
   dropped: a Savitzky-Golay window of 2M+1 samples needs M samples (the
   interior is then the same FIR sum; only float round-off differs), the RTS
@@ -43,6 +43,7 @@ from pipeline.condition.spectrum import MIN_TUNING_SAMPLES, position_spectrum
 from pipeline.log import Log
 from pipeline.observe.offline import ObserverRun, run_observers
 from pipeline.options import RunOptions
+from pipeline.progress import bar
 
 #: Overlap of the RTS smoother's chunks, in time constants 1/(2 pi f_c).
 KALMAN_OVERLAP_TAUS = 40.0
@@ -66,14 +67,15 @@ def _overlap(tuning: Any, sample_time: float) -> int:
 
 
 def _apply_chunked(tuning: Any, y: np.ndarray, sample_time: float, noise_std: float,
-                   chunk: int) -> tuple[np.ndarray, dict[str, Any]]:
+                   chunk: int, progress: bool | None = False) -> tuple[np.ndarray, dict[str, Any]]:
     """``derivatives._apply`` over one segment, chunk by chunk with the tuning's overlap."""
     reach = _overlap(tuning, sample_time)
     if y.size <= chunk + 2 * reach:
         return _deriv._apply(tuning, y, sample_time, noise_std)
     out = np.empty(y.size)
     info: dict[str, Any] = tuning.info
-    for part in chunk_slices(y.size, chunk):
+    parts = chunk_slices(y.size, chunk)
+    for part in bar(parts, f"derivative {tuning.derivative} ({tuning.method})", progress):
         # the reach each side, and never fewer than 2 reach + 1 samples (the window of the edge fits)
         a, b = max(part.start - reach, 0), min(part.stop + reach, y.size)
         a, b = max(min(a, b - (2 * reach + 1)), 0), min(max(b, a + 2 * reach + 1), y.size)
@@ -83,7 +85,8 @@ def _apply_chunked(tuning: Any, y: np.ndarray, sample_time: float, noise_std: fl
 
 
 def estimate_derivatives_chunked(time: np.ndarray, position: np.ndarray, method: str = "auto",
-                                 chunk_samples: int = 600_000) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+                                 chunk_samples: int = 600_000,
+                                 progress: bool | None = False) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """:func:`pipeline.condition.derivatives.estimate_derivatives` applied in chunks (module docstring).
 
     Same arguments and result (``info`` as the whole-log one, plus ``chunk_samples``).
@@ -123,7 +126,7 @@ def estimate_derivatives_chunked(time: np.ndarray, position: np.ndarray, method:
             record["note"] = "fewer than 8 samples and no longer segment to tune from: no estimate"
             continue
         outputs = [(own_done[tu.derivative], tu.info) if tu.derivative in own_done
-                   else _apply_chunked(tu, x[seg], dt, spectrum.noise_std, chunk) for tu in tunings]
+                   else _apply_chunked(tu, x[seg], dt, spectrum.noise_std, chunk, progress) for tu in tunings]
         (v, vi), (a, ai) = outputs
         velocity[seg] = v
         acceleration[seg] = a
@@ -134,7 +137,8 @@ def estimate_derivatives_chunked(time: np.ndarray, position: np.ndarray, method:
     return velocity, acceleration, info
 
 
-def condition_chunked(log: Log, derivative_method: str | None, chunk_seconds: float) -> Log:
+def condition_chunked(log: Log, derivative_method: str | None, chunk_seconds: float,
+                      progress: bool | None = False) -> Log:
     """:func:`pipeline.condition.condition` with the zero-lag derivatives estimated in chunks of ``chunk_seconds``."""
     from pipeline.condition import condition
 
@@ -143,7 +147,7 @@ def condition_chunked(log: Log, derivative_method: str | None, chunk_seconds: fl
 
     def chunked(time, position, method):
         dt = float(np.median(np.diff(time[: min(time.size, 10_000)])))
-        return estimate_derivatives_chunked(time, position, method, int(round(chunk_seconds / dt)))
+        return estimate_derivatives_chunked(time, position, method, int(round(chunk_seconds / dt)), progress)
 
     return condition(log, derivative_method=derivative_method, derivative_estimator=chunked)
 
@@ -152,7 +156,8 @@ def _slice_log(log: Log, part: slice) -> Log:
     return Log(log.data.iloc[part], log.metadata, [], log.completeness)
 
 
-def run_observers_chunked(log: Log, rig: Any, chunk_seconds: float, **kwargs: Any) -> ObserverRun:
+def run_observers_chunked(log: Log, rig: Any, chunk_seconds: float, progress: bool | None = False,
+                          **kwargs: Any) -> ObserverRun:
     """:func:`pipeline.observe.offline.run_observers` in chunks of ``chunk_seconds``, each from the last estimate."""
     n = log.data.shape[0]
     dt = float(np.median(np.diff(log.time[: min(n, 10_000)]))) if n > 1 else 1.0
@@ -167,7 +172,8 @@ def run_observers_chunked(log: Log, rig: Any, chunk_seconds: float, **kwargs: An
     pieces: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     state: dict[str, tuple[float, float]] = {}
     result = None
-    for i, part in enumerate(chunk_slices(n, chunk)):
+    parts = chunk_slices(n, chunk)
+    for i, part in enumerate(bar(parts, "observers", progress)):
         a = max(part.start - 1, 0)  # the shared sample: its estimate is the next chunk's start
         window = _slice_log(log, slice(a, part.stop))
         for name in causal:
@@ -209,8 +215,9 @@ def analyse_chunked(src: str | os.PathLike, options: RunOptions, timings: dict[s
     timings["ingest"] = _time.perf_counter() - start
     rig, info = load_rig_for(raw, options.params)
     seconds = float(options.chunk_seconds)
-    stages = Stages(condition=lambda log, method: condition_chunked(log, method, seconds),
-                    observers=lambda log, rig_, **kw: run_observers_chunked(log, rig_, seconds, **kw))
+    shown = options.progress
+    stages = Stages(condition=lambda log, method: condition_chunked(log, method, seconds, shown),
+                    observers=lambda log, rig_, **kw: run_observers_chunked(log, rig_, seconds, shown, **kw))
     return analyse(raw, rig, options, rig_info=info, source=Path(src), timings=timings, stages=stages)
 
 

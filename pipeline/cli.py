@@ -119,7 +119,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         initial = float(to_si(initial, args.initial_pressure_unit, expect="Pa"))
     result = run_log(args.log, args.output, params=args.params, config=args.config, criteria=args.criteria,
                      derivatives=args.derivatives, initial_pressure=initial if initial is not None else 101325.0,
-                     partner=args.partner, valve_source=args.valve_source, report=not args.no_report)
+                     partner=args.partner, valve_source=args.valve_source, report=not args.no_report,
+                     chunk_seconds=args.chunk_seconds,
+                     progress={"auto": None, "bar": True, "none": False}[args.progress])
     crit = result.summary.get("criteria", [])
     for c in crit:
         mark = {True: "PASS", False: "FAIL", None: "skip"}[c.get("passed")]
@@ -252,6 +254,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--valve-source", choices=("auto", "valve_area", "spool_position"), default="auto",
                      help="where the observers take the valve opening from")
     run.add_argument("--no-report", action="store_true", help="skip OUT/report.html (the notebook-rendered report)")
+    run.add_argument("--chunk-seconds", type=float, default=None,
+                     help="estimate derivatives and run the observers in time chunks of this length (long logs; "
+                          "docs/LONG_LOGS.md)")
+    run.add_argument("--progress", choices=("auto", "bar", "none"), default="auto",
+                     help="a progress bar per stage on stderr: auto = on a terminal (default: %(default)s)")
     run.set_defaults(func=_cmd_run)
 
     ide = sub.add_parser("identify", help="fit the observer's parameters from a run with pressure sensors",

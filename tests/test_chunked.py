@@ -1,4 +1,4 @@
-"""Chunked == whole-log (pipeline.chunked) on a 140-second log, and the bounded spectrum of long records."""
+"""Chunked == whole-log (pipeline.chunked) on a 60-second log, and the bounded spectrum of long records."""
 
 from __future__ import annotations
 
@@ -20,22 +20,22 @@ from pipeline.run import load_rig_for, read_input
 from pipeline.summary_schema import clean_json
 
 DATASETS = Path(__file__).resolve().parents[1] / "datasets"
-#: Chunk length of the tests [s]: seven chunks of the 140 s log.
-CHUNK = 20.0
+#: Chunk length of the tests [s]: six chunks of the 60 s log.
+CHUNK = 10.0
 
 
 @pytest.fixture(scope="module")
 def long_log():
-    """``pneu_sine_2hz_sensors`` (8 s) after its 2 s start-up, 6 s = 12 periods tiled to 140 s (over the 131 s of one periodogram) on one time axis."""
+    """``pneu_sine_2hz_sensors`` (8 s) after its 2 s start-up, 6 s = 12 periods tiled to 60 s (over the 33 s of one periodogram) on one time axis."""
     log = read_input(DATASETS / "pneu_sine_2hz_sensors.mcap")
     t = log.time
     a = int(np.searchsorted(t, t[0] + 2.0))
     b = a + 6000
-    n = 140_001
+    n = 60_001
     reps = -(-n // (b - a))
     data = {c: np.tile(log.channel(c)[a:b], reps)[:n] for c in log.data.columns}
     frame = pd.DataFrame(data, index=pd.Index(np.arange(n) * 1e-3, name="time"))
-    meta = dict(log.metadata, duration=140.0, tracking_start=0.0)
+    meta = dict(log.metadata, duration=60.0, tracking_start=0.0)
     return Log(frame, meta, [], "complete")
 
 

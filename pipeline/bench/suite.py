@@ -29,6 +29,7 @@ AREAS: dict[str, tuple[str, str]] = {
     "book": ("pipeline.bench.report", "run_book_benchmark"),
     "batch": ("pipeline.bench.batch", "run_batch_benchmark"),
     "scaling": ("pipeline.bench.scaling", "run_scaling_benchmark"),
+    "labday": ("pipeline.bench.labday", "run_labday_benchmark"),
 }
 #: Areas that take tens of minutes (long logs): run only when named, not by a bare ``bench``.
 LONG_AREAS = ("scaling", "labday")

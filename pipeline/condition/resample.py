@@ -165,6 +165,12 @@ def _resample_channel(t: np.ndarray, x: np.ndarray, grid: np.ndarray, method: st
     limit = channel_gap_threshold(d) if t.size >= 3 else math.inf
     k = np.flatnonzero(d > limit)
     gaps = np.column_stack([t[k], t[k + 1]])
+    if k.size == 0 and t.size == grid.size and np.max(np.abs(t - grid)) <= tol:
+        # already on the grid (a native log): every instant is a sample, which the loop below would give exactly
+        out = x.copy()
+        for a, b in lost:
+            out[(grid > a + tol) & (grid < b - tol)] = np.nan
+        return out, gaps
     # Contiguous pieces of samples between gaps: each interpolated on its own.
     bounds = np.concatenate(([0], k + 1, [t.size]))
     for a, b in zip(bounds[:-1], bounds[1:]):

@@ -35,7 +35,7 @@ sensor model of :mod:`pipeline.emulate.sensors`).
   Wiener filter would pass little of it anyway (it passes a bin in
   proportion to S/(S + N0)).
 
-Long records (more than ``MAX_SPECTRUM_SAMPLES``, about 131 s at 1 kHz): the
+Long records (more than ``MAX_SPECTRUM_SAMPLES``, about 33 s at 1 kHz): the
 periodogram above is replaced by Welch's average of periodograms of segments
 of ``MAX_SPECTRUM_SAMPLES`` (each minus its own least-squares line, Hann
 window, 50% overlap), and the spectrum describes a record of that length
@@ -75,8 +75,9 @@ NOISE_BAND_START = 0.25
 #: Added to ln(M) in the signal-bin threshold (expected false signal bins per spectrum: exp(-7)).
 THRESHOLD_MARGIN = 7.0
 
-#: Longest record with a single periodogram; longer ones average Welch segments of this length (2**17).
-MAX_SPECTRUM_SAMPLES = 1 << 17
+#: Longest record with a single periodogram; longer ones average Welch segments of this length (2**15, 33 s at
+#: 1 kHz: longer than every shipped log with a position, whose tuning is therefore unchanged).
+MAX_SPECTRUM_SAMPLES = 1 << 15
 
 
 @dataclass(frozen=True)

@@ -43,3 +43,45 @@ def test_dask_timeout_enforced_in_a_killable_child(tmp_path, cluster):
     result = run_batch([root], tmp_path / "out", BatchOptions(scheduler=cluster.scheduler_address, report=False,
                                                               timeout=0.01, progress="none"))
     assert [r["error"]["type"] for r in result.summary["logs"]] == ["LogTimeoutError"] * 2
+
+
+# --------------------------------------------------------------- a process-based cluster (issue 11 item 5)
+
+def _process_cluster(daemon: bool):
+    """Two worker processes (``processes=True``); ``daemon=False`` lets a worker start a killable child."""
+    import dask
+
+    with dask.config.set({"distributed.worker.daemon": daemon}):
+        return distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                        silence_logs=40)
+
+
+def test_process_cluster_same_records_and_limits(tmp_path):
+    root = _inputs(tmp_path)
+    local = run_batch([root], tmp_path / "local", BatchOptions(workers=2, report=False, progress="none"))
+    with _process_cluster(daemon=False) as c:
+        remote = run_batch([root], tmp_path / "dask", BatchOptions(scheduler=c.scheduler_address, report=False,
+                                                                   progress="none"))
+        assert strip_volatile(remote.summary["logs"]) == strip_volatile(local.summary["logs"])
+        assert remote.status == local.status == 2
+        # non-daemonic workers: the timeout is enforced in a child the worker can kill
+        slow = tmp_path / "slow"
+        copy(PASSING, slow)
+        timed = run_batch([slow], tmp_path / "timed", BatchOptions(scheduler=c.scheduler_address, report=False,
+                                                                    timeout=0.01, progress="none", force=True))
+        assert [r["error"]["type"] for r in timed.summary["logs"]] == ["LogTimeoutError"]
+        # and the memory limit (RLIMIT_AS of that child): 64 MiB cannot even import numpy's stack
+        capped = run_batch([slow], tmp_path / "capped", BatchOptions(scheduler=c.scheduler_address, report=False,
+                                                                     memory_limit=64 * 2**20, progress="none"))
+        assert capped.summary["logs"][0]["state"] == "error" and capped.status == 2
+
+
+def test_process_cluster_daemonic_workers_state_the_limitation(tmp_path):
+    slow = tmp_path / "in"
+    copy(PASSING, slow)
+    with _process_cluster(daemon=True) as c:
+        result = run_batch([slow], tmp_path / "out", BatchOptions(scheduler=c.scheduler_address, report=False,
+                                                                   timeout=600, progress="none"))
+    record = result.summary["logs"][0]
+    assert record["state"] != "error"
+    assert any("not enforced" in w for w in record["warnings"])

@@ -1,0 +1,123 @@
+"""Benchmark: a lab day, ``python -m pipeline bench labday --scale S``.
+
+Eight rigs' logs of ``8 h x S`` each, mixed pneumatic (five Ch. III servo runs)
+and chemofluidic (three Ch. IV servo runs), then :func:`pipeline.batch.run_batch`
+over them with reports (2 local worker processes, or ``scheduler``).
+
+The logs are built by tiling, on one continuous 1 kHz time axis, the settled
+part of the shipped dataset of each experiment (``datasets/<name>.mcap``, an
+emulated 8-10 s run): the first ``SKIP_SECONDS`` are cut (start-up from
+rest), the rest is cut to a whole number of reference periods and repeated
+with ``numpy.tile`` (so the reference phase is continuous at each join; the
+plant states jump by the cycle-to-cycle differences of a settled loop).  The
+files are native MCAP (:func:`pipeline.run.write_derived_mcap`, no prefix),
+cached in ``workdir`` under a name carrying the experiment, the duration and
+the software version; building them is timed separately and not counted.
+
+Reported: the batch wall time, each log's seconds and peak RSS (the batch
+worker's ``ru_maxrss`` after the log, from the batch records), and the
+extrapolation to ``S = 1`` (time x 1/S at the measured scaling exponent 1,
+:mod:`pipeline.bench.scaling`; peak RSS likewise, since ingest and the
+output writers still hold the whole log, docs/LONG_LOGS.md).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline import __version__
+
+DATASETS = Path(__file__).resolve().parents[2] / "datasets"
+#: The eight rigs of the day: five pneumatic, three chemofluidic servo runs.
+RIGS = ("pneu_sine_2hz_sensors", "pneu_sine_0p5hz_sensors", "pneu_square_1hz_sensors", "pneu_sine_3hz_sensors",
+        "pneu_sine_2p5hz_sensors", "chemo_sine_1hz_sensors", "chemo_sine_0p5hz_sensors",
+        "chemo_square_0p5hz_sensors")
+#: Hours of one rig's log at scale 1.
+HOURS = 8.0
+#: Start-up cut from each shipped segment [s].
+SKIP_SECONDS = 2.0
+
+
+def tiled_dataset(workdir: Path, experiment: str, duration: float) -> tuple[Path, float]:
+    """(cached tiled log of ``duration`` s built from ``datasets/<experiment>.mcap``, build seconds now)."""
+    from pipeline.ingest import read_log
+    from pipeline.run import write_derived_mcap
+
+    path = workdir / f"labday_{experiment}_{duration:g}s_v{__version__}.mcap"
+    if path.is_file():
+        return path, 0.0
+    start = time.perf_counter()
+    log = read_log(DATASETS / f"{experiment}.mcap")
+    t = log.time
+    dt = float(np.median(np.diff(t)))
+    a = int(np.searchsorted(t, t[0] + SKIP_SECONDS))
+    freq = float(log.metadata.get("frequency") or 0.0)
+    length = t[-1] - t[a]
+    if freq > 0:
+        length = np.floor(length * freq) / freq
+    b = a + int(round(length / dt))
+    n = int(round(duration / dt)) + 1
+    reps = -(-n // (b - a))
+    cols = {c: np.tile(log.channel(c)[a:b], reps)[:n] for c in log.data.columns}
+    meta = {k: v for k, v in log.metadata.items() if isinstance(v, (str, int, float, bool))
+            and k not in ("sha256", "source_file", "source_format")}
+    meta.update(duration=float(duration), tracking_start=0.0,
+                tiled_from=f"datasets/{experiment}.mcap samples {a}..{b} repeated")
+    write_derived_mcap(cols, np.arange(n) * dt, path, meta, prefix="", format_name="pipeline-native-mcap",
+                       warnings=[], completeness="complete")
+    return path, time.perf_counter() - start
+
+
+def run_labday_benchmark(workdir: str | os.PathLike, scale: float = 1.0 / 8, workers: int = 2,
+                         scheduler: str | None = None, report: bool = True) -> dict[str, Any]:
+    """Build (cached) and batch the lab day at ``scale`` (module docstring); a JSON-ready dict."""
+    from pipeline.batch import BatchOptions, run_batch
+
+    folder = Path(workdir)
+    logs = folder / f"logs_{scale:g}"
+    logs.mkdir(parents=True, exist_ok=True)
+    duration = round(HOURS * 3600.0 * float(scale), 3)
+    built = {}
+    for name in RIGS:
+        path, seconds = tiled_dataset(logs, name, duration)
+        built[path.name] = seconds
+    out = folder / f"out_{scale:g}"
+    start = time.perf_counter()
+    result = run_batch([logs], out, BatchOptions(workers=workers, scheduler=scheduler, report=report, force=True,
+                                                 progress="none"))
+    wall = time.perf_counter() - start
+    records = [{"file": r.get("name"), "state": r.get("state"), "status": r.get("status"),
+                "seconds": r.get("seconds"), "peak_rss_bytes": r.get("peak_rss_bytes"),
+                "error": (r.get("error") or {}).get("message")} for r in result.summary["logs"]]
+    peaks = [r["peak_rss_bytes"] for r in records if r["peak_rss_bytes"]]
+    samples = int(round(duration * 1000)) + 1
+    return {"benchmark": "labday", "scale": float(scale), "rigs": len(RIGS), "hours_per_rig": HOURS * float(scale),
+            "samples_per_log": samples, "total_samples": samples * len(RIGS), "workers": workers,
+            "scheduler": scheduler, "report": report, "build_seconds": built, "batch_seconds": wall,
+            "batch_status": result.status, "logs": records,
+            "max_peak_rss_bytes": max(peaks) if peaks else None,
+            "samples_per_second": samples * len(RIGS) / wall if wall > 0 else None,
+            "extrapolated_s1_seconds": wall / float(scale),
+            "extrapolated_s1_peak_rss_bytes": (max(peaks) / float(scale)) if peaks else None}
+
+
+def format_benchmark(result: dict[str, Any]) -> str:
+    lines = [f"lab day at scale {result['scale']:g}: {result['rigs']} rigs x {result['hours_per_rig']:.3g} h "
+             f"({result['total_samples'] / 1e6:.1f} M samples), {result['workers']} workers, reports "
+             f"{'on' if result['report'] else 'off'}"]
+    for r in result["logs"]:
+        rss = f"{r['peak_rss_bytes'] / 1e6:.0f} MB" if r["peak_rss_bytes"] else "-"
+        lines.append(f"  {r['file']!s:60.60s} {r['state']!s:8s} {r['seconds'] or 0:8.1f} s  peak RSS {rss}"
+                     + (f"  {r['error']}" if r["error"] else ""))
+    lines.append(f"batch {result['batch_seconds']:.1f} s ({result['samples_per_second'] / 1e3:.0f} k samples/s); "
+                 f"extrapolated to S = 1: {result['extrapolated_s1_seconds'] / 60:.0f} min, peak RSS per worker "
+                 f"{(result['extrapolated_s1_peak_rss_bytes'] or 0) / 1e9:.1f} GB (linear)")
+    return "\n".join(lines)
+
+
+__all__ = ["run_labday_benchmark", "tiled_dataset", "RIGS"]
