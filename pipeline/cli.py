@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from pipeline import __version__
-from pipeline.errors import EXIT_BAD_INPUT, EXIT_CRITERION_FAILED, EXIT_INTERNAL, EXIT_OK, PipelineError
+from pipeline.errors import EXIT_BAD_INPUT, EXIT_CRITERION_FAILED, EXIT_INTERNAL, EXIT_OK, EXIT_UNCHECKED, PipelineError
 
 
 def _fmt_metric(metrics: dict, key: str, unit: str, display: str, digits: int = 2) -> str:
@@ -133,9 +133,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"{mark:4s}  {c.get('name', '?'):40s} {detail}")
     passed = sum(c.get("passed") is True for c in crit)
     failed = sum(c.get("passed") is False for c in crit)
+    skipped = len(crit) - passed - failed
     report = f"; report {result.paths['report.html']}" if "report.html" in result.paths else ""
-    print(f"{passed} passed, {failed} failed; outputs in {args.output}{report}")
-    return EXIT_CRITERION_FAILED if result.status else EXIT_OK
+    verdict = result.summary.get("verdict", "failed" if result.status else "passed").upper()
+    print(f"{verdict}: {passed} passed, {failed} failed, {skipped} skipped; outputs in {args.output}{report}")
+    if result.status == EXIT_UNCHECKED:
+        for why in result.summary.get("unchecked_reasons", [])[:5]:
+            print(f"  unchecked: {why}")
+    return result.status
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
@@ -209,7 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m pipeline",
         description="Actuator-rig logs to validation reports (pneumatic and H2O2 chemofluidic servo actuators).",
-        epilog="Exit codes: 0 ok, 1 a criterion or checksum failed, 2 bad input, 3 internal error.",
+        epilog="Exit codes: 0 ok, 1 a criterion or checksum failed, 2 bad input, 3 internal error, "
+               "4 unchecked (no criterion could be evaluated), 130/143 interrupted (SIGINT/SIGTERM).",
     )
     parser.add_argument("--version", action="version", version=f"pipeline {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="<command>")
@@ -237,7 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
                                      "compute the audit and tracking metrics and the pass/fail criteria; write "
                                      "OUT/summary.json, OUT/derived.parquet, OUT/derived.mcap and the HTML "
                                      "report OUT/report.html.",
-                         epilog="Exit codes: 0 all criteria pass, 1 a criterion failed, 2 bad input.")
+                         epilog="Exit codes: 0 all criteria pass, 1 a criterion failed, 2 bad input (also: OUT is "
+                                "a file, not writable or locked by another run), 4 unchecked (no criterion could "
+                                "be evaluated on plausible data), 130/143 interrupted.")
     run.add_argument("log", help="the log file (.mcap, .csv)")
     run.add_argument("-o", "--output", required=True, help="output folder")
     run.add_argument("--params", help="rig parameter file (e.g. written by `identify`) used instead of the log's rig")
@@ -270,7 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      "OUT/runs/<key>/, OUT/summary.json, OUT/index.html, OUT/junit.xml. Logs whose "
                                      "output is complete and unchanged are reused (see docs/BATCH.md).",
                          epilog="Exit codes: 0 all logs passed, 1 some criterion failed, 2 some log could not be "
-                                "processed (or bad options).")
+                                "processed (or bad options, OUT unusable or locked), 4 some log unchecked and "
+                                "none failed, 130/143 interrupted.")
     bat.add_argument("inputs", nargs="+", help="log files and/or folders (searched recursively)")
     bat.add_argument("-o", "--output", required=True, help="output folder")
     bat.add_argument("-w", "--workers", type=int, default=None, help="local worker processes (default: 2 or CPU count)")
@@ -322,8 +331,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_BAD_INPUT
+    from pipeline.outputs import Interrupted, interruptible
+
     try:
-        return args.func(args)
+        with interruptible():  # SIGINT/SIGTERM -> exit 130/143, one line, temporary files removed
+            return args.func(args)
+    except Interrupted as exc:
+        where = getattr(args, "output", None)
+        print(f"interrupted by {exc}: stopped; nothing partial left"
+              + (f" in {where}" if where else ""), file=sys.stderr)
+        return exc.exit_code
     except PipelineError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code

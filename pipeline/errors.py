@@ -11,6 +11,8 @@ EXIT_OK = 0
 EXIT_CRITERION_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
+#: No criterion could be evaluated on plausible data (``unchecked``): neither a pass nor a failure.
+EXIT_UNCHECKED = 4
 
 
 class PipelineError(Exception):

@@ -57,10 +57,11 @@ import pandas as pd
 from numba import njit
 
 from pipeline import __version__
-from pipeline.criteria import evaluate, exit_status, load_criteria
+from pipeline.criteria import VERDICTS, evaluate, load_criteria, run_verdict, status_text, unchecked_reasons
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Log
 from pipeline.observe.audit import audit_chamber
+from pipeline.outputs import guarded_output, install_outputs
 from pipeline.observe.offline import (DEFAULT_INITIAL_PRESSURE, OBSERVERS, UKF_MAX_SAMPLES, ObserverRun,
                                       run_observers)
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig, load_rig
@@ -69,11 +70,13 @@ from pipeline.replay.tracking import (DEFAULT_SETTLE, compare_pair, find_partner
                                       tracking_metrics)
 
 #: Version of the summary.json layout (docs/SUMMARY_SCHEMA.md).  Bump the major on a breaking change.
-SCHEMA_VERSION = "1.1"
+SCHEMA_VERSION = "1.2"
 SUMMARY_NAME = "summary.json"
 PARQUET_NAME = "derived.parquet"
 MCAP_NAME = "derived.mcap"
 REPORT_NAME = "report.html"
+#: Every file a run may write into OUT (a rerun removes those it does not rewrite).
+RUN_OUTPUTS = (SUMMARY_NAME, PARQUET_NAME, MCAP_NAME, REPORT_NAME)
 #: Topic prefix of the derived MCAP.
 DERIVED_PREFIX = "/derived"
 #: Channel groups written to the derived MCAP.
@@ -288,8 +291,8 @@ def validate_summary(summary: dict[str, Any]) -> None:
             fail(key, f"has type {type(summary[key]).__name__}, expected {'/'.join(t.__name__ for t in types)}")
     if summary["schema_version"].split(".")[0] != SCHEMA_VERSION.split(".")[0]:
         fail("schema_version", f"{summary['schema_version']!r} is not version {SCHEMA_VERSION.split('.')[0]}.x")
-    if summary["status"] not in (0, 1):
-        fail("status", f"{summary['status']!r} is not 0 or 1")
+    if summary["status"] not in VERDICTS.values():
+        fail("status", f"{summary['status']!r} is not 0, 1 or 4")
     if summary["completeness"] not in ("complete", "truncated", "corrupt"):
         fail("completeness", f"{summary['completeness']!r}")
     for key in ("file", "name", "sha256", "bytes"):
@@ -613,6 +616,7 @@ def _check_options(derivatives: str, valve_source: str, observers, ukf_max_sampl
         raise BadInputError(f"settle must be a finite number of seconds >= 0, got {settle!r}")
 
 
+@guarded_output("outdir")  # OUT checked and locked before any work (pipeline/outputs.py)
 def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str | os.PathLike | None = None,
             config: Any = None, criteria: Any = None, derivatives: str = "estimated",
             initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, partner: str | os.PathLike | None = None,
@@ -724,13 +728,16 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
 
     context = {"rig_kind": rig_info["kind"], "kind": kind, "settings": settings}
     entries = evaluate(_clean(metrics), context, crit)
-    status = exit_status(entries)
+    verdict = run_verdict(entries)  # passed / failed / unchecked (criteria.py)
+    status = VERDICTS[verdict]
 
     summary = {
         "schema_version": SCHEMA_VERSION,
         "software_version": __version__,
         "status": status,
-        "status_text": "all evaluated criteria passed" if status == 0 else "at least one criterion failed",
+        "status_text": status_text(verdict),
+        "verdict": verdict,
+        **({"unchecked_reasons": unchecked_reasons(entries)} if verdict == "unchecked" else {}),
         "source": {"file": str(src.resolve()), "name": src.name, "sha256": md.get("sha256"),
                    "bytes": src.stat().st_size, "format": md.get("source_format")},
         "rig": rig_info,
@@ -798,9 +805,7 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
             report_seconds = _time.perf_counter() - start
         names = ([PARQUET_NAME] + ([MCAP_NAME] if write_mcap else []) + ([REPORT_NAME] if report else [])
                  + [SUMMARY_NAME])
-        for name in names:
-            os.replace(tmp / name, out / name)
-            paths[name] = out / name
+        paths.update(install_outputs(tmp, out, names, RUN_OUTPUTS, SUMMARY_NAME))  # stale outputs removed
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return RunResult(status, summary, paths, report_seconds)

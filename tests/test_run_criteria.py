@@ -76,7 +76,7 @@ def test_never_converged_fails_and_missing_data_skips_with_reason():
     fe = entries["observer_error_band/force_error/a"]
     assert fe["passed"] is None and fe["reason"] == "no acceleration channel"
     assert entries["tracking_indistinguishable"]["status"] == "skipped"
-    assert exit_status([fe]) == 0
+    assert exit_status([fe]) == 4  # only a skipped criterion: unchecked, never a pass (issue 10)
 
 
 def test_truth_is_the_reference_when_nothing_was_measured():

@@ -52,7 +52,7 @@ __all__ = ["INDEX_NAME", "SORT_SCRIPT", "STATE_ORDER", "write_index"]
 
 INDEX_NAME = "index.html"
 #: Initial row order: logs that need attention first.
-STATE_ORDER = {"error": 0, "failed": 1, "passed": 2}
+STATE_ORDER = {"error": 0, "failed": 1, "unchecked": 2, "passed": 3}
 #: Most recent nights drawn in a trend plot (older ones stay in the history folder).
 TREND_NIGHTS = 30
 
@@ -96,6 +96,7 @@ th[data-order=ascending]::after { content: " \\25B2"; } th[data-order=descending
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 tr.error td.state, .state-error { background: #f4c7c3; } tr.failed td.state, .state-failed { background: #fce8b2; }
 tr.passed td.state, .state-passed { background: #d9ead3; }
+tr.unchecked td.state, .state-unchecked { background: #d0d7f0; }
 .regressed { background: #f4c7c3; font-weight: bold; } .flag { color: #b00; font-weight: bold; }
 .muted { color: #777; } figure { display: inline-block; margin: 0.5em 1em 0.5em 0; }
 figcaption { font-size: 0.85em; }
@@ -211,11 +212,12 @@ def _ordered_logs(logs: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
 def _header(summary: Mapping[str, Any]) -> str:
     counts = summary.get("counts") or {}
     status = summary.get("status")
-    words = {0: "every log passed", 1: "some criterion failed", 2: "some log could not be processed"}
+    words = {0: "every log passed", 1: "some criterion failed", 2: "some log could not be processed",
+             4: "some log unchecked (no criterion evaluated), none failed"}
     # "skipped" = logs whose outputs were reused (also counted under their state).
     labels = {"skipped": "skipped (outputs reused)"}
     count_text = ", ".join(f"{counts[name]} {labels.get(name, name)}"
-                           for name in ("passed", "failed", "error", "skipped", "total") if name in counts)
+                           for name in ("passed", "failed", "unchecked", "error", "skipped", "total") if name in counts)
     return (
         f"<h1>Batch of {_e(summary.get('finished') or _DASH)}</h1>\n"
         f"<p>Started {_e(summary.get('started') or _DASH)}, finished {_e(summary.get('finished') or _DASH)}; "
@@ -294,6 +296,9 @@ def _logs_section(outdir: Path, logs: Sequence[Mapping[str, Any]],
             problem = f"{error.get('type') or 'Error'}: {error.get('message') or 'not processed'}"
         else:
             problem = ", ".join(str(c.get("name")) for c in log.get("criteria") or [] if c.get("passed") is False)
+            if state == "unchecked":
+                problem = "unchecked: " + "; ".join(str(r) for r in log.get("unchecked_reasons") or
+                                                    ["no criterion evaluated"])
         warnings = "\n".join(str(w) for w in log.get("warnings") or [])
         completeness = log.get("completeness") or _DASH
         reused = ' <span class="muted">(reused)</span>' if log.get("reused") else ""

@@ -2,7 +2,8 @@
 
 Layout: one ``<testsuite>`` per log (name = the batch key) inside one
 ``<testsuites>``.  Each suite has a ``run`` test case (the log was processed:
-passes, or an ``<error>`` with the error type and message when it could not be)
+passes, an ``<error>`` with the error type and message when it could not be, a
+``<skipped>`` with the reasons when it is ``unchecked``: no criterion could be evaluated)
 and one test case per criterion (``classname`` = the experiment name, else the
 batch key; ``name`` = the criterion name): ``<failure>`` for a failed criterion
 with its value, threshold and unit, ``<skipped>`` with the reason for a skipped
@@ -70,6 +71,11 @@ def _log_suite(log: Mapping[str, Any], timestamp: str | None) -> tuple[ET.Elemen
         element = ET.SubElement(run, "error", {"type": kind, "message": message})
         element.text = f"{log.get('input') or key}: {kind}: {message}"
         counts["errors"] += 1
+    elif log.get("state") == "unchecked":  # processed, but nothing was checked: never a green run
+        reasons = [str(r) for r in log.get("unchecked_reasons") or []] or ["no criterion could be evaluated"]
+        element = ET.SubElement(run, "skipped", {"message": "unchecked: " + "; ".join(reasons)[:500]})
+        element.text = "\n".join(reasons)
+        counts["skipped"] += 1
     notes = [f"completeness: {log.get('completeness')}"] if log.get("completeness") else []
     notes += [str(warning) for warning in log.get("warnings") or []]
     if notes:

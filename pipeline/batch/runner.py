@@ -132,7 +132,7 @@ class BatchOptions:
 
 @dataclass
 class BatchResult:
-    """``status`` (0 all passed, 1 a criterion failed, 2 a log could not be processed), the batch
+    """``status`` (0 all passed, 1 a criterion failed, 2 a log could not be processed, 4 unchecked), the batch
     ``summary`` as written, and the output paths (``summary``, ``index``, ``junit``, ``history``)."""
 
     status: int
@@ -187,7 +187,7 @@ def _key_metrics(summary: dict[str, Any]) -> dict[str, Any]:
 def _empty_record(task: LogTask) -> dict[str, Any]:
     return {"input": task.input, "name": Path(task.input).name, "key": task.key, "sha256": None,
             "state": "error", "reused": False, "status": None, "error": None, "rig": None, "experiment": None,
-            "mode": None, "kind": None, "completeness": None, "warnings": [], "criteria": [], "metrics": {},
+            "mode": None, "kind": None, "completeness": None, "warnings": [], "criteria": [], "unchecked_reasons": [], "metrics": {},
             "report": None, "summary": None, "seconds": None, "peak_rss_bytes": None}
 
 
@@ -197,9 +197,10 @@ def record_from_summary(record: dict[str, Any], summary: dict[str, Any], run_dir
     exp = summary.get("experiment") or {}
     report = (summary.get("outputs") or {}).get("report")
     record.update(
-        state="passed" if status == 0 else "failed", status=status, error=None,
+        state={0: "passed", 4: "unchecked"}.get(status, "failed"), status=status, error=None,
         rig=(summary.get("rig") or {}).get("name"), experiment=exp.get("name"), mode=exp.get("mode"),
         kind=exp.get("kind"), completeness=summary.get("completeness"), warnings=list(summary.get("warnings", [])),
+        unchecked_reasons=list(summary.get("unchecked_reasons", [])),
         criteria=[{k: c.get(k) for k in ("name", "passed", "value", "threshold", "unit", "reason")}
                   for c in summary.get("criteria", [])],
         metrics=_key_metrics(summary),
@@ -589,24 +590,20 @@ def _now() -> str:
 
 
 def _lock(outdir: Path) -> Any:
-    """Hold ``OUT/.lock`` for the batch (released by the kernel even on kill -9)."""
-    stream = open(outdir / LOCK_NAME, "a+")
-    try:
-        import fcntl
+    """Hold ``OUT/.lock`` for the batch (released by the kernel even on kill -9); the error names the holder."""
+    from pipeline.outputs import OutputLock
+    from pipeline.outputs import OutputLockedError as Held
 
-        fcntl.flock(stream.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except ImportError:  # not POSIX: no lock
-        pass
-    except OSError:
-        stream.close()
-        raise OutputLockedError(f"{outdir}: another batch is writing into this folder ({outdir / LOCK_NAME})")
-    return stream
+    try:
+        return OutputLock(outdir, LOCK_NAME).acquire()
+    except Held as exc:
+        raise OutputLockedError(str(exc)) from None
 
 
 def batch_status(records: Sequence[dict[str, Any]]) -> int:
-    """2 when a log could not be processed, else 1 when a criterion failed, else 0."""
+    """2 when a log could not be processed, else 1 when a criterion failed, else 4 when a log is unchecked, else 0."""
     states = {r["state"] for r in records}
-    return 2 if "error" in states else 1 if "failed" in states else 0
+    return 2 if "error" in states else 1 if "failed" in states else 4 if "unchecked" in states else 0
 
 
 def _call_outputs(outdir: Path, summary: dict[str, Any], options: BatchOptions) -> dict[str, Path]:
@@ -669,6 +666,9 @@ def run_batch(inputs: Sequence[str | os.PathLike], outdir: str | os.PathLike,
     options = options or BatchOptions()
     options.check()
     out = Path(outdir).absolute()
+    from pipeline.outputs import check_output_dir
+
+    check_output_dir(out)  # a file, not writable, no space: exit 2 before any work
     out.mkdir(parents=True, exist_ok=True)
     pairs = discover(inputs, out)
     if not pairs:
@@ -703,7 +703,7 @@ def run_batch(inputs: Sequence[str | os.PathLike], outdir: str | os.PathLike,
         assert len(done) == len(tasks), "every log gets a record"
         _prune_errors(out, done)
         status = batch_status(done)
-        counts = {s: sum(r["state"] == s for r in done) for s in ("passed", "failed", "error")}
+        counts = {s: sum(r["state"] == s for r in done) for s in ("passed", "failed", "unchecked", "error")}
         counts["skipped"] = sum(bool(r["reused"]) for r in done)  # not redone (reused), as in the issue
         counts["total"] = len(done)
         summary = {"schema_version": BATCH_SCHEMA_VERSION, "kind": "pipeline-batch", "software_version": __version__,
@@ -716,8 +716,11 @@ def run_batch(inputs: Sequence[str | os.PathLike], outdir: str | os.PathLike,
         paths.update(_call_outputs(out, summary, options))
         shutil.rmtree(tmp_root, ignore_errors=True)
         return BatchResult(status, summary, paths)
+    except BaseException:  # interrupted (SIGINT/SIGTERM) or failed: no half-written run folders left behind
+        shutil.rmtree(out / TMP_DIR, ignore_errors=True)
+        raise
     finally:
-        lock.close()
+        lock.release()
 
 
 # ------------------------------------------------------------------------------------------- table
@@ -750,13 +753,16 @@ def format_table(summary: dict[str, Any]) -> str:
             note = f"{r['error']['type']}: {r['error']['message']}"
         else:
             note = ", ".join(c["name"] for c in r.get("criteria", []) if c.get("passed") is False)
+            if r.get("state") == "unchecked":
+                note = "unchecked: " + "; ".join(r.get("unchecked_reasons") or ["no criterion evaluated"])
         cells.append(note[:100])
         rows.append(cells)
     widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h) for i, h in enumerate(heads)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(heads, widths))]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows]
     c = summary["counts"]
-    lines.append(f"{c['total']} logs: {c['passed']} passed, {c['failed']} failed, {c['error']} error"
+    lines.append(f"{c['total']} logs: {c['passed']} passed, {c['failed']} failed, {c.get('unchecked', 0)} unchecked, "
+                 f"{c['error']} error"
                  f" ({c['skipped']} reused, marked *); exit status {summary['status']}")
     return "\n".join(lines)
 

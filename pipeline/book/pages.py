@@ -271,7 +271,7 @@ def _family_page(env: Any, r: FamilyResult, records: Mapping[str, RunRecord], ou
             links.append(("report.html", _rel(rec.report, outdir)))
         if rec.summary_path:
             links.append(("summary.json", _rel(rec.summary_path, outdir)))
-        status = ({0: "all criteria passed", 1: "a criterion failed"}.get(rec.status, "")
+        status = ({0: "all criteria passed", 1: "a criterion failed", 4: "unchecked"}.get(rec.status, "")
                   if rec.error is None else f"run failed ({rec.error_kind}): {rec.error.splitlines()[0]}")
         runs.append(dict(key=key, log=rec.source.name, experiment=rec.experiment, status=status, links=links))
     measured = {cr.claim.id: measured_summary(cr) for cr in r.claims}
