@@ -119,7 +119,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         initial = float(to_si(initial, args.initial_pressure_unit, expect="Pa"))
     result = run_log(args.log, args.output, params=args.params, config=args.config, criteria=args.criteria,
                      derivatives=args.derivatives, initial_pressure=initial if initial is not None else 101325.0,
-                     partner=args.partner, valve_source=args.valve_source, report=not args.no_report)
+                     partner=args.partner, valve_source=args.valve_source, report=not args.no_report,
+                     differentiator_cutoff=args.differentiator_cutoff)
     crit = result.summary.get("criteria", [])
     for c in crit:
         mark = {True: "PASS", False: "FAIL", None: "skip"}[c.get("passed")]
@@ -260,6 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--valve-source", choices=("auto", "valve_area", "spool_position"), default="auto",
                      help="where the observers take the valve opening from")
     run.add_argument("--no-report", action="store_true", help="skip OUT/report.html (the notebook-rendered report)")
+    run.add_argument("--differentiator-cutoff", type=float, default=50.0, metavar="HZ",
+                     help="cut-off of the emulated analog differentiator (default: the rig's %(default)s Hz; "
+                          "skipped with a recorded reason when the log's rate is too low for it)")
     run.set_defaults(func=_cmd_run)
 
     ide = sub.add_parser("identify", help="fit the observer's parameters from a run with pressure sensors",

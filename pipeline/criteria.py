@@ -198,6 +198,7 @@ class Context:
     config: CriteriaConfig
     servo: bool
     implausible: Mapping[str, str]
+    sample_time: float | None = None
 
 
 # ------------------------------------------------------------------ observer criteria (per observer and chamber)
@@ -279,6 +280,10 @@ def _phase_delay(c: Context, o: _Chamber) -> list[dict[str, Any]]:
         return [_entry(name, claim, src, threshold=limit, unit="s",
                        reason=skipped.get(o.obs) or "no measured chamber pressure")]
     lag = meas.get("phase_lag")
+    if c.sample_time is not None and c.sample_time > PHASE_LAG_RESOLUTION:
+        return [_entry(name, claim, src, threshold=limit, unit="s", reference="measured",
+                       reason=(f"sample time {c.sample_time * 1e3:.3g} ms is coarser than the "
+                               f"{PHASE_LAG_RESOLUTION * 1e3:g} ms a phase-delay verdict needs (log rate too low)"))]
     if _finite(lag):
         return [_entry(name, claim, src, value=lag, threshold=limit, unit="s", passed=bool(lag <= limit),
                        reference="measured")]
@@ -286,6 +291,9 @@ def _phase_delay(c: Context, o: _Chamber) -> list[dict[str, Any]]:
                    reason=("lag undetermined: the estimate never converged or its cross-correlation with the "
                            "measured pressure has no peak inside the search range"))]
 
+
+#: Coarsest sample time at which the phase-delay criterion is judged [s] (ours: the 2 ms pneumatic limit).
+PHASE_LAG_RESOLUTION = 0.002
 
 #: Per observer and chamber, in this order for each (observer, chamber).
 OBSERVER_CRITERIA = {"observer_error_band": _observer_band, "convergence_time": _convergence_time,
@@ -459,7 +467,7 @@ def evaluate(metrics: Mapping[str, Any], context: Mapping[str, Any], config: Cri
     kind = context.get("kind") or ""
     c = Context(metrics=metrics, rig_kind=context.get("rig_kind"), kind=kind, settings=context.get("settings") or {},
                 config=config, servo=bool(kind.endswith("_servo") or ("observers" in metrics and metrics["observers"])),
-                implausible=context.get("implausible") or {})
+                implausible=context.get("implausible") or {}, sample_time=context.get("sample_time"))
     out = _observer_entries(c)
     for name, func in REGISTRY.items():
         if name not in config.disabled:

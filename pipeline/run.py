@@ -60,7 +60,9 @@ from pipeline import __version__
 from pipeline.criteria import VERDICTS, evaluate, load_criteria, run_verdict, status_text, unchecked_reasons
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Log
-from pipeline.observe.audit import audit_chamber
+from pipeline.observe.audit import DEFAULT_MAX_LAG, audit_chamber
+from pipeline.condition.plausibility import reasons as plausibility_reasons
+from pipeline.condition.plausibility import screen
 from pipeline.outputs import guarded_output, install_outputs
 from pipeline.observe.offline import (DEFAULT_INITIAL_PRESSURE, OBSERVERS, UKF_MAX_SAMPLES, ObserverRun,
                                       run_observers)
@@ -106,11 +108,12 @@ def read_input(path: str | os.PathLike, config: Any = None) -> Log:
     return read_log(path, config)
 
 
-def condition_log(log: Log, derivative_method: str | None = "auto") -> Log:
+def condition_log(log: Log, derivative_method: str | None = "auto", differentiator_cutoff: float = 50.0) -> Log:
     """The condition stage (uniform grid; derivatives only when the log has a position)."""
     from pipeline.condition import condition
 
-    return condition(log, derivative_method=derivative_method if log.has("position") else None)
+    return condition(log, derivative_method=derivative_method if log.has("position") else None,
+                     differentiator_cutoff_hz=differentiator_cutoff)
 
 
 def _rig_for(log: Log, params: str | os.PathLike | None) -> tuple[PneumaticRig | ChemofluidicRig, dict[str, Any]]:
@@ -166,14 +169,16 @@ def _audit(cond: Log, run: ObserverRun, velocity_name: str | None) -> tuple[dict
                                "the transducers were unplugged")
     if not has_truth:
         skipped["truth"] = "no truth/pressure_* channels (a rig log)"
+    # the lag search covers at least 5 samples each way at any rate (10 Hz: +/-0.5 s)
+    lag = {"max_lag": max(DEFAULT_MAX_LAG, 5.0 * float(np.median(np.diff(t))))} if t.size > 1 else {}
     for name, (pa, pb) in estimates.items():
         out[name] = {}
         for ch, est in (("a", pa), ("b", pb)):
             entry: dict[str, Any] = {}
             if has_meas:
-                entry["measured"] = audit_chamber(t, est, cond.channel(f"pressure_{ch}"), velocity)
+                entry["measured"] = audit_chamber(t, est, cond.channel(f"pressure_{ch}"), velocity, **lag)
             if has_truth:
-                entry["truth"] = audit_chamber(t, est, cond.channel(f"truth/pressure_{ch}"), velocity)
+                entry["truth"] = audit_chamber(t, est, cond.channel(f"truth/pressure_{ch}"), velocity, **lag)
             out[name][ch] = entry
     return out, skipped
 
@@ -622,7 +627,8 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
             initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, partner: str | os.PathLike | None = None,
             valve_source: str = "auto", observers: tuple[str, ...] = OBSERVERS,
             ukf_max_samples: int | None = UKF_MAX_SAMPLES, derivative_method: str = "auto",
-            settle: float = DEFAULT_SETTLE, write_mcap: bool = True, report: bool = True) -> RunResult:
+            settle: float = DEFAULT_SETTLE, write_mcap: bool = True, report: bool = True,
+            differentiator_cutoff: float = 50.0) -> RunResult:
     """Audit one log end to end and write ``outdir/summary.json``, ``derived.parquet``, ``derived.mcap``, ``report.html``.
 
     Args:
@@ -643,6 +649,8 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
         derivative_method: the condition stage's zero-lag method (``auto``, ``savgol``, ``kalman``).
         settle: seconds at the start excluded from the tracking metrics.
         write_mcap: False skips ``derived.mcap``.
+        differentiator_cutoff: cut-off [Hz] of the emulated analog differentiator (the rig's 50 Hz); skipped
+            with a recorded reason when the log's rate cannot carry it (``condition.analog_emulation_skip_reason``).
         report: False skips ``report.html`` (:func:`pipeline.report.render_report`, rendered from the files
             in the temporary folder before anything is moved into ``outdir``).
 
@@ -669,7 +677,8 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
     raw = read_input(src, config)
     lap("ingest")
     rig, rig_info = _rig_for(raw, params)
-    cond = condition_log(raw, derivative_method)
+    raw, implausible = screen(raw, rig)  # impossible samples masked and named (condition/plausibility.py)
+    cond = condition_log(raw, derivative_method, differentiator_cutoff)
     lap("condition")
     md = cond.metadata
     kind = str(md.get("kind", ""))
@@ -726,7 +735,12 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
         metrics["reservoir"] = reservoir
     lap("tracking")
 
-    context = {"rig_kind": rig_info["kind"], "kind": kind, "settings": settings}
+    if implausible:
+        metrics["plausibility"] = implausible
+    rate = (md.get("condition") or {}).get("resample", {}).get("rate_hz")
+    context = {"rig_kind": rig_info["kind"], "kind": kind, "settings": settings,
+               "sample_time": 1.0 / float(rate) if rate else None,
+               "implausible": plausibility_reasons(implausible)}
     entries = evaluate(_clean(metrics), context, crit)
     verdict = run_verdict(entries)  # passed / failed / unchecked (criteria.py)
     status = VERDICTS[verdict]
@@ -749,6 +763,7 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
         "options": {"derivatives": derivatives, "initial_pressure": initial_pressure, "valve_source": valve_source,
                     "observers": list(observers), "ukf_max_samples": ukf_max_samples,
                     "derivative_method": derivative_method, "settle": settle,
+                    "differentiator_cutoff": differentiator_cutoff,
                     "partner": str(partner) if partner is not None else None,
                     "params": str(params) if params is not None else None},
         "parameters": rig._asdict(),

@@ -54,6 +54,30 @@ CONDITION_CHANNELS: dict[str, tuple[str, str]] = {
 LOGGED_DERIVATIVES = ("velocity", "acceleration")
 
 
+#: The emulated differentiator needs its cut-off at most this fraction of the Nyquist frequency: the
+#: bilinear map (no prewarp, as the emulator's sensor model) bends the roll-off above it.
+ANALOG_MAX_NYQUIST_FRACTION = 0.8
+
+
+def analog_emulation_skip_reason(cutoff_hz: float, sample_time: float) -> str | None:
+    """Why the analog-differentiator emulation cannot run at this rate (None: it can).
+
+    A cut-off at or above :data:`ANALOG_MAX_NYQUIST_FRACTION` of the Nyquist
+    frequency (a 50 Hz differentiator on a 100 Hz log) cannot be emulated on
+    the samples; the ``condition/*_analog`` channels are then left out, with
+    this reason in ``metadata["condition"]["derivatives"]["analog_skipped"]``
+    and the warnings (use ``--differentiator-cutoff`` for a lower cut-off).
+    """
+    if not (cutoff_hz > 0.0 and np.isfinite(cutoff_hz)):
+        raise MethodError(f"differentiator cut-off must be a positive number of Hz, got {cutoff_hz!r}")
+    nyquist = 0.5 / sample_time
+    if cutoff_hz < ANALOG_MAX_NYQUIST_FRACTION * nyquist:
+        return None
+    return (f"analog-differentiator emulation skipped: its {cutoff_hz:g} Hz cut-off is not below "
+            f"{ANALOG_MAX_NYQUIST_FRACTION:g} x the {nyquist:g} Hz Nyquist frequency of the {2 * nyquist:g} Hz grid "
+            "(no condition/*_analog channels; --differentiator-cutoff sets another cut-off)")
+
+
 def condition(log: Log, rate: float | None = None, derivative_method: str | None = "auto",
               keep_logged: bool = True, *, resample_method: str = "linear",
               resample_methods: Mapping[str, str] | None = None,
@@ -107,13 +131,14 @@ def condition(log: Log, rate: float | None = None, derivative_method: str | None
         position = out.channel("position")
         dt = 1.0 / float(condition_record["resample"]["rate_hz"])
         velocity, acceleration, info = estimate_derivatives(time, position, derivative_method)
-        v_analog, a_analog = analog_differentiator_emulation(position, dt, differentiator_cutoff_hz)
-        data = data.assign(**{
-            "condition/velocity": velocity,
-            "condition/acceleration": acceleration,
-            "condition/velocity_analog": v_analog,
-            "condition/acceleration_analog": a_analog,
-        })
+        channels = {"condition/velocity": velocity, "condition/acceleration": acceleration}
+        analog_skipped = analog_emulation_skip_reason(differentiator_cutoff_hz, dt)
+        if analog_skipped is None:
+            v_analog, a_analog = analog_differentiator_emulation(position, dt, differentiator_cutoff_hz)
+            channels.update({"condition/velocity_analog": v_analog, "condition/acceleration_analog": a_analog})
+        else:
+            warnings.append(f"condition: {analog_skipped}")
+        data = data.assign(**channels)
         segments = info["segments"]
         condition_record["derivatives"] = {
             "method": derivative_method,
@@ -121,8 +146,10 @@ def condition(log: Log, rate: float | None = None, derivative_method: str | None
             "analog_cutoff_hz": float(differentiator_cutoff_hz),
             "segments": segments,
             "channels": {name: {"unit": unit, "description": text}
-                         for name, (unit, text) in CONDITION_CHANNELS.items()},
+                         for name, (unit, text) in CONDITION_CHANNELS.items() if name in channels},
         }
+        if analog_skipped is not None:
+            condition_record["derivatives"]["analog_skipped"] = analog_skipped
         if len(segments) > 1:
             warnings.append(f"condition: position has {len(segments)} segments between gaps; "
                             "velocity and acceleration estimated per segment, NaN in the gaps")

@@ -30,9 +30,9 @@ a uniform grid is the condition stage's job.  Timestamps are compared exactly
 of channels logged at the same instants is that common axis.
 
 Checks, per source channel before the union (:mod:`pipeline.ingest.validate`):
-timestamps finite and strictly increasing (:class:`TimestampError`), values
-finite (:class:`NonFiniteValueError`: a NaN sample is a dropout, not an absent
-sample), units convertible (:class:`ChannelUnitError` naming channel and
+timestamps finite and strictly increasing (:class:`TimestampError`), NaN/inf
+samples (dropouts) dropped so they become gaps, a channel without any finite
+sample dropped as absent (both with a warning, :func:`validate.dropouts`), units convertible (:class:`ChannelUnitError` naming channel and
 unit).  Gaps and per-channel rates go to the metadata and the warnings.
 
 Metadata of the result: what the file carried (native ``rig`` record or
@@ -327,6 +327,17 @@ def to_canonical(
     si_values: list[np.ndarray] = []
     channel_info: dict[str, dict[str, Any]] = {}
     timings: dict[int, validate.ChannelTiming] = {}  # channels sharing a time array: checked once
+    absent: list[_Mapped] = []
+    for m in mapped:
+        keep, note = validate.dropouts(m.time, m.values, m.channel, source=m.source)
+        if note:
+            warnings.append(note)
+        if keep is not None:
+            if not keep.any():
+                absent.append(m)
+                continue
+            m.time, m.values = np.asarray(m.time, dtype=float)[keep], np.asarray(m.values, dtype=float)[keep]
+    mapped = [m for m in mapped if not any(m is a for a in absent)]
     for m in mapped:
         key = id(m.time)
         m.time = np.asarray(m.time, dtype=float)
@@ -343,6 +354,8 @@ def to_canonical(
         channel_info[m.channel] = info
         if timing.n_gaps:
             warnings.append(_gap_warning(m.channel, timing))
+    if absent and not mapped:
+        raise NoMessagesError(path, f"channels {[m.channel for m in absent]} have no finite sample")
     if mapped and not any(m.time.size for m in mapped):
         raise NoMessagesError(path, f"channels {[m.channel for m in mapped]} have no samples")
     rate_note = _rate_warning({name: info["rate_hz"] for name, info in channel_info.items()})

@@ -4,8 +4,11 @@ Two kinds of NaN (decided here, used by :mod:`pipeline.ingest.canonical`):
 
 - a NaN *sample* in a source channel (``nan`` text in a CSV cell, ``NaN`` in a
   JSON message) is a sensor dropout: the value is unknown although a sample
-  was taken.  :func:`check_finite` rejects it with :class:`NonFiniteValueError`
-  naming the channel and the first time.  Infinity is always an error.
+  was taken.  :func:`dropouts` finds them (and infinities); ingest drops those
+  samples, so they become gaps, with a warning naming the channel, the count
+  and the first time; a channel with no finite sample at all is treated as
+  absent, with a warning (issue 10).  :func:`check_finite` (the strict check,
+  :class:`NonFiniteValueError`) is kept for callers that want a refusal.
 - a NaN *cell* in the canonical DataFrame means "this channel has no sample at
   this instant": channels sampled at different instants share one union time
   axis (see ``canonical.py``).  :func:`validate_log` accepts it (and rejects inf).
@@ -41,6 +44,7 @@ __all__ = [
     "channel_timing",
     "check_finite",
     "check_timestamps",
+    "dropouts",
     "find_gaps",
     "gap_threshold",
     "require",
@@ -127,6 +131,29 @@ def check_finite(
         f"{_label(channel, source)}: value {what} at t = {float(time[k])!r} s; {n} non-finite sample(s) "
         "(an absent sample is an empty CSV field or no message, not NaN)",
     )
+
+
+def dropouts(
+    time: np.ndarray, values: np.ndarray, channel: str, *, source: str | None = None
+) -> tuple[np.ndarray | None, str | None]:
+    """Non-finite samples of a source channel (NaN: a sensor dropout; inf: out of range) become gaps.
+
+    Returns ``(keep, warning)``: ``keep`` the boolean mask of the finite samples
+    (None when all are finite) and a one-line warning naming the channel, the
+    count and the first time; every sample non-finite gives an all-False mask
+    (the caller treats the channel as absent).
+    """
+    v = np.asarray(values, dtype=float)
+    finite = np.isfinite(v)
+    if finite.all():
+        return None, None
+    bad = int((~finite).sum())
+    k = int(np.flatnonzero(~finite)[0])
+    label = _label(channel, source)
+    if not finite.any():
+        return finite, f"{label}: every one of its {v.size} samples is NaN/inf; treated as absent"
+    return finite, (f"{label}: {bad} non-finite sample(s) (NaN/inf: sensor dropouts), the first at "
+                    f"t = {float(time[k]):.6g} s; treated as gaps")
 
 
 def _median(values: np.ndarray) -> float:

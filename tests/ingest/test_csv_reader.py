@@ -270,11 +270,28 @@ def test_decreasing_and_repeated_time_name_the_line_and_times(tmp_path):
     _raises(TimestampError, _write(tmp_path, "n.csv", "time [s],position [m]\n0,1\nnan,2\n"), "line 3", "nan")
 
 
-def test_nan_and_inf_samples_name_channel_and_time(tmp_path):
-    text = "time [s],position [m],pressure_a [Pa]\n0,1,1e5\n0.5,nan,1e5\n1.0,2,inf\n"
-    _raises(NonFiniteValueError, _write(tmp_path, "nan.csv", text), "'position'", "NaN", "t = 0.5 s")
-    text = "time [s],position [m],pressure_a [Pa]\n0,1,1e5\n1.0,2,-inf\n"
-    _raises(NonFiniteValueError, _write(tmp_path, "inf.csv", text), "'pressure_a'", "-inf", "t = 1.0 s")
+def test_nan_and_inf_samples_become_gaps_with_a_warning(tmp_path):
+    """Issue 10: a dropout (NaN) or an out-of-range reading (inf) is a gap named in a warning, not a refusal."""
+    from pipeline.ingest import read_log
+
+    text = "time [s],position [m],pressure_a [Pa]\n0,1,1e5\n0.5,nan,1e5\n1.0,2,inf\n1.5,3,1e5\n"
+    log = read_log(_write(tmp_path, "nan.csv", text))
+    assert np.isnan(log.channel("position")[1]) and np.isnan(log.channel("pressure_a")[2])
+    assert log.metadata["channels"]["position"]["samples"] == 3
+    (note,) = [w for w in log.warnings if "'position'" in w and "non-finite" in w]
+    assert "1 non-finite sample(s)" in note and "t = 0.5 s" in note and "gaps" in note
+    assert any("'pressure_a'" in w and "t = 1 s" in w for w in log.warnings)
+
+
+def test_all_nan_channel_is_absent_with_a_warning(tmp_path):
+    from pipeline.ingest import read_log
+
+    text = "time [s],position [m],pressure_a [Pa]\n0,1,nan\n0.5,2,nan\n1.0,3,nan\n"
+    log = read_log(_write(tmp_path, "allnan.csv", text))
+    assert not log.has("pressure_a") and log.has("position")
+    assert any("'pressure_a'" in w and "treated as absent" in w for w in log.warnings)
+    text = "time [s],position [m]\n0,nan\n0.5,nan\n"
+    _raises(NoMessagesError, _write(tmp_path, "none.csv", text), "no finite sample")
 
 
 def test_headerless_without_config(tmp_path):
