@@ -23,13 +23,16 @@ File layout (every key optional unless marked)::
 
     [csv]                                    # CSV files only
     delimiter = ";"                          # "," ";" "\\t" (default: sniffed)
-    decimal = ","                            # decimal mark (default ".")
+    decimal = ","                            # decimal mark (default "."; "," when thousands = ".")
+    thousands = "."                          # thousands separator ("1.003.000"), removed before parsing
     header = false                           # the file has no header line (default: detected)
     columns = ["t", "pot", "pa", "pb"]       # names of the columns, in order (headerless files)
 
     [time]                                   # CSV files only
     source = "t"                             # time column by name (or column = 0)
-    unit = "ms"                              # unit of the time values (if the header gives none)
+    unit = "ms"                              # unit of the time values (if the header gives none; else
+                                             #   detected: s/ms/us from the sampling rate when only one gives
+                                             #   10 Hz..10 kHz; ISO-8601 text and epoch numbers are recognised)
 
     [mcap.topics."/daq"]                     # MCAP files only: how to decode a topic, see
     time_field = "stamp_us"                  #   pipeline.ingest.mcap_mapping (default: detected;
@@ -164,6 +167,7 @@ class CsvOptions:
     decimal: str = "."
     header: bool | None = None
     columns: tuple[str, ...] | None = None
+    thousands: str | None = None
 
 
 @dataclass(frozen=True)
@@ -205,7 +209,8 @@ _NUMBER = re.compile(r"^\s*(?P<num>[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)\s*(?P<
 _TOP_KEYS = {"format_version", "required", "ignore", "atmospheric_pressure", "native_names",
              "rig", "csv", "time", "channels", "mcap"}
 _CHANNEL_KEYS = {"source", "column", "topic", "field", "unit", "gauge", "calibration", "atmospheric_pressure"}
-_CSV_KEYS = {"delimiter", "decimal", "header", "columns"}
+_CSV_KEYS = {"delimiter", "decimal", "header", "columns", "thousands"}
+_THOUSANDS = (".", ",", "'", " ", "_")
 _TIME_KEYS = {"source", "column", "unit"}
 _CALIBRATION_KEYS = {"gain", "offset"}
 
@@ -406,7 +411,13 @@ def parse_config(document: Mapping[str, Any], path: str | os.PathLike[str] | Non
         if not isinstance(text, str) or text not in _DELIMITERS:
             raise r.error("csv.delimiter", f"{text!r}: choose ',', ';' or '\\t'")
         delimiter = _DELIMITERS[text]
-    decimal = csv_table.get("decimal", ".")
+    thousands = csv_table.get("thousands")
+    if thousands is not None and thousands not in _THOUSANDS:
+        raise r.error("csv.thousands", f"{thousands!r}: choose one of {', '.join(repr(t) for t in _THOUSANDS)}")
+    # "1.003.000" (thousands = ".") leaves the comma as the only possible decimal mark
+    decimal = csv_table.get("decimal", "," if thousands == "." else ".")
+    if thousands is not None and thousands in (decimal, delimiter):
+        raise r.error("csv.thousands", f"{thousands!r} is also the decimal mark or the delimiter")
     if decimal not in (".", ","):
         raise r.error("csv.decimal", f"{decimal!r}: choose '.' or ','")
     if decimal == "," and delimiter == ",":
@@ -415,7 +426,7 @@ def parse_config(document: Mapping[str, Any], path: str | os.PathLike[str] | Non
     columns = r.strings(csv_table["columns"], "csv.columns") if "columns" in csv_table else None
     if columns is not None and len(set(columns)) != len(columns):
         raise r.error("csv.columns", "names must be distinct")
-    csv = CsvOptions(delimiter, decimal, header, columns)
+    csv = CsvOptions(delimiter, decimal, header, columns, thousands)
 
     time_table = r.table(doc.get("time", {}), "time")
     r.unknown(time_table, _TIME_KEYS, "time.")

@@ -83,6 +83,7 @@ _HEADER_FIELD = re.compile(r"^(?P<name>.*?)\s*\[(?P<unit>[^\[\]]*)\]$")
 _NUMBER = re.compile(r"^[-+]?((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|nan|inf|infinity)$", re.IGNORECASE)
 _NUMBER_COMMA = re.compile(r"^[-+]?((\d+,?\d*|,\d+)([eE][-+]?\d+)?|nan|inf|infinity)$", re.IGNORECASE)
 _TIME_NAMES = ("time", "t")
+_TIME_NAME = re.compile(r"^(t|time|timestamp|stamp|zeit|temps)([_\s(\[].*)?$")
 _TRAILING = "\x00trailing"  # name of the empty column a trailing delimiter makes
 _PREFIX_BYTES = 1 << 16
 _SNIFF_LINES = 20
@@ -238,9 +239,66 @@ def _split(line: str, delimiter: str) -> list[str]:
         return line.split(delimiter)
 
 
-def _is_number(text: str, decimal: str) -> bool:
+def _is_number(text: str, decimal: str, thousands: str | None = None) -> bool:
     text = text.strip().strip('"').strip()
+    if thousands:
+        text = text.replace(thousands, "")
     return bool((_NUMBER_COMMA if decimal == "," else _NUMBER).match(text))
+
+
+#: An ISO-8601 date-time in a time column ("2024-05-01T12:00:00.010Z", "2024-05-01 12:00:00,5+02:00").
+_ISO = re.compile(r"^\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}([.,]\d+)?)?(Z|[+-]\d{2}(:?\d{2})?)?$")
+#: Epoch timestamps (dates 2001..2100) in each unit: the magnitude says the unit.
+_EPOCH_RANGES = (("s", 1e9, 4.2e9), ("ms", 1e12, 4.2e12), ("us", 1e15, 4.2e15), ("ns", 1e18, 4.2e18))
+#: Rates a time unit is guessed for (the pipeline's span: 10 Hz .. 10 kHz).
+_GUESS_RATES = (10.0, 10_000.0)
+_NAME_UNIT = re.compile(r"(?:[_\s(\[]|^)(s|sec|ms|msec|us|usec|µs|ns)\)?$", re.IGNORECASE)
+_NAME_UNITS = {"s": "s", "sec": "s", "ms": "ms", "msec": "ms", "us": "us", "usec": "us", "µs": "us", "ns": "ns"}
+
+
+def _iso_converter(first: str, path: Path):
+    """Seconds since the first ISO-8601 time ``first`` for each cell, and that origin [ns since epoch or 0]."""
+    from datetime import datetime, timezone
+
+    def parse(cell: str) -> datetime:
+        return datetime.fromisoformat(cell.strip().strip('"').replace(",", "."))
+
+    origin = parse(first)
+    aware = origin.tzinfo is not None
+
+    def convert(cell: str) -> float:
+        try:
+            value = parse(cell)
+        except ValueError:
+            raise ValueError(f"{cell!r} is not an ISO-8601 time") from None
+        if (value.tzinfo is not None) != aware:
+            raise ValueError(f"{cell!r} mixes times with and without a time zone")
+        return (value - origin).total_seconds()
+
+    epoch = origin if aware else origin.replace(tzinfo=timezone.utc)
+    return convert, int(round(epoch.timestamp() * 1e9))
+
+
+def _guess_time_unit(raw: np.ndarray, name: str) -> tuple[str | None, str]:
+    """The unit of an unlabelled time column: from its name, its magnitude (epoch) or its rate; why (or why not)."""
+    hint = _NAME_UNIT.search(name.strip())
+    if hint:
+        unit = _NAME_UNITS[hint.group(1).lower()]
+        return unit, f"time unit {unit!r} read from the column name {name!r}"
+    first = float(raw[0]) if raw.size else 0.0
+    for unit, low, high in _EPOCH_RANGES:
+        if low <= first <= high:
+            return unit, f"time column {name!r} holds epoch timestamps in {unit} (first {first:.6g})"
+    step = float(np.median(np.diff(raw))) if raw.size > 1 else 0.0
+    if not step > 0.0:
+        return None, "no sampling interval to judge it by"
+    fits = [u for u, scale in (("s", 1.0), ("ms", 1e-3), ("us", 1e-6))
+            if _GUESS_RATES[0] <= 1.0 / (step * scale) <= _GUESS_RATES[1]]
+    if len(fits) == 1:
+        return fits[0], (f"time unit {fits[0]!r} guessed: the only one of s/ms/us giving a rate in "
+                         f"10 Hz..10 kHz (median step {step:g})")
+    return None, (f"median step {step:g} fits {' and '.join(fits) or 'none'} of s/ms/us for a rate in "
+                  f"10 Hz..10 kHz")
 
 
 def _sniff_decimal(rows: list[list[str]], delimiter: str) -> str:
@@ -278,7 +336,8 @@ def _header_fields(fields: list[str], path: Path, line_no: int, delimiter: str) 
 
 
 def _strict_parse(
-    path: Path, offset: int, first_line: int, names: list[str], delimiter: str, decimal: str, encoding: str
+    path: Path, offset: int, first_line: int, names: list[str], delimiter: str, decimal: str, encoding: str,
+    thousands: str | None = None, converters: dict[int, Any] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Line-by-line parse with our rules; raises CsvFormatError at the first bad line.
 
@@ -317,6 +376,15 @@ def _strict_parse(
                         values.append(math.nan)
                         present.append(False)
                         continue
+                    if converters and j in converters:
+                        try:
+                            values.append(converters[j](text_cell))
+                        except ValueError as exc:
+                            raise CsvFormatError(path, f"line {line_no}, column {j + 1} ({names[j]!r}): {exc}") from None
+                        present.append(True)
+                        continue
+                    if thousands:
+                        text_cell = text_cell.replace(thousands, "")
                     if not pattern.match(text_cell):
                         raise CsvFormatError(
                             path,
@@ -528,6 +596,8 @@ def _resolve_time(
     else:
         lowered = [n.lower() for n in names]
         index = next((lowered.index(n) for n in _TIME_NAMES if n in lowered), -1)
+        if index < 0:  # "t_ms", "time (s)", "timestamp", "Zeit"
+            index = next((j for j, n in enumerate(lowered) if _TIME_NAME.match(n.strip())), -1)
         if index < 0:
             first_unit = units[0] if units else None
             if first_unit is not None and _is_time_unit(first_unit):
@@ -544,9 +614,7 @@ def _resolve_time(
         )
     unit = config_unit or header_unit
     if unit is None:
-        raise ChannelUnitError(
-            path, f"time column {names[index]!r} has no unit: write '{names[index]} [s]' or give time.unit in a rig config"
-        )
+        return index, None  # guessed from the values once they are read (_guess_time_unit)
     if not _is_time_unit(unit):
         raise ChannelUnitError(path, f"time column {names[index]!r}: unit {unit!r} is not a unit of time")
     return index, unit
@@ -589,11 +657,14 @@ def parse_csv(
     if options is not None and options.decimal != ".":
         decimal = options.decimal
     else:
-        body = split[1:] if not all(_is_number(c, ".") or not c.strip() for c in first) else split
+        body = split[1:] if not all(_is_number(c, ".") or not c.strip() or _ISO.match(c.strip().strip('"'))
+                                    for c in first) else split
         decimal = _sniff_decimal(body, delimiter)
         if decimal == ",":
             warnings.append(f"decimal comma detected (delimiter {delimiter!r})")
-    looks_numeric = all(_is_number(c, decimal) or not c.strip() for c in first)
+    thousands = options.thousands if options is not None else None
+    looks_numeric = all(_is_number(c, decimal, thousands) or not c.strip() or bool(_ISO.match(c.strip().strip('"')))
+                        for c in first)
     header = options.header if options is not None and options.header is not None else not looks_numeric
     header_line = pre.first_line
     data_offset = pre.offset
@@ -639,11 +710,19 @@ def parse_csv(
         units = units + [None]
 
     time_index, time_unit = _resolve_time(names, units, config, path)
+    first_time = data_sample[0][time_index].strip().strip('"') if data_sample and len(data_sample[0]) > time_index else ""
+    converters, time_origin_ns = None, 0
+    if _ISO.match(first_time):
+        convert, time_origin_ns = _iso_converter(first_time, path)
+        converters, time_unit = {time_index: convert}, "s"
+        warnings.append(f"time column {names[time_index]!r}: ISO-8601 date-times, t = 0 at {first_time}")
     hasher = hashlib.sha256() if sha256 else None
-    parsed = _arrow_parse(path, data_offset, names, delimiter, decimal, hasher)
+    # pyarrow knows neither thousands separators nor our ISO handling: the strict parser reads those files
+    parsed = None if (thousands or converters) else _arrow_parse(path, data_offset, names, delimiter, decimal, hasher)
     digest = None if parsed is None or hasher is None else hasher.hexdigest()
     if parsed is None:
-        table, present = _strict_parse(path, data_offset, data_first_line, names, delimiter, decimal, pre.encoding)
+        table, present = _strict_parse(path, data_offset, data_first_line, names, delimiter, decimal, pre.encoding,
+                                       thousands, converters)
         values = [table[:, j].copy() for j in range(len(names))]
         presence = [None if present[:, j].all() else present[:, j].copy() for j in range(len(names))]
     else:
@@ -657,6 +736,19 @@ def parse_csv(
         row = int(np.flatnonzero(~presence[time_index])[0])
         line = _data_line_of_row(path, data_offset, data_first_line, row, pre.encoding)
         raise CsvFormatError(path, f"line {line}, column {time_index + 1} ({names[time_index]!r}): empty time field")
+    if time_unit is None:
+        time_unit, why = _guess_time_unit(raw_time, names[time_index])
+        if time_unit is None:
+            raise ChannelUnitError(path, f"time column {names[time_index]!r} has no unit and it cannot be told "
+                                         f"({why}): write '{names[time_index]} [s]' or give time.unit in a rig config")
+        warnings.append(why)
+    if not converters and raw_time.size:
+        epoch = next((u for u, low, high in _EPOCH_RANGES if low <= float(raw_time[0]) <= high
+                      and same_unit(u, time_unit)), None)
+        if epoch is not None:  # epoch timestamps: t = 0 at the first row, the origin kept
+            time_origin_ns = int(round(float(to_si(float(raw_time[0]), time_unit, expect="s")) * 1e9))
+            raw_time = raw_time - raw_time[0]
+            warnings.append(f"time column {names[time_index]!r}: epoch timestamps in {epoch}, t = 0 at the first row")
     try:
         # seconds already: no pass over the data (and no copy)
         time_s = raw_time if _seconds_already(time_unit) else to_si(raw_time, time_unit, expect="s")
@@ -680,6 +772,8 @@ def parse_csv(
         "columns": [n for n in names if n != _TRAILING],
         "time_column": names[time_index],
         "time_unit": time_unit,
+        **({"thousands": thousands} if thousands else {}),
+        **({"time_origin_ns": time_origin_ns} if time_origin_ns else {}),
     }
     return CsvTable(
         path, columns, time_s, names[time_index], time_unit, delimiter, decimal, header, metadata, warnings,
@@ -754,7 +848,7 @@ def _raw_log(table: CsvTable) -> RawLog:
         warnings=list(table.warnings),
         kept=[span],
         gaps=[],
-        time_origin_ns=0,
+        time_origin_ns=int(metadata.get("csv", {}).get("time_origin_ns", 0)),
         native=native,
         format="csv",
     )
