@@ -148,13 +148,32 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     from pipeline.replay.identify import identify_to_file
 
     what = tuple(args.what) if args.what else None
-    result, path = identify_to_file(args.log, args.output, args.rig, what=what)
+    log = args.log
+    if args.config:  # a foreign layout: read it with the rig config (its [rig] parameters name the rig file)
+        from pipeline.ingest import read_log
+
+        log = read_log(args.log, args.config)
+    result, path = identify_to_file(log, args.output, args.rig, what=what)
     for p in result.parameters.values():
         nominal = "" if p.nominal is None else f"  (rig: {p.nominal:.6g})"
         print(f"{p.name:32s} {p.value:.6g} +/- {p.std:.2g}{nominal}")
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
     print(f"wrote {path}; use it with `python -m pipeline run LOG --params {path}`")
+    return EXIT_OK
+
+
+def _cmd_rig_template(args: argparse.Namespace) -> int:
+    from pipeline.physics.rig_template import rig_template
+
+    sys.stdout.write(rig_template(args.kind))
+    return EXIT_OK
+
+
+def _cmd_suggest_config(args: argparse.Namespace) -> int:
+    from pipeline.ingest.suggest import suggest_config
+
+    sys.stdout.write(suggest_config(args.log, rig_file=args.rig_file).text)
     return EXIT_OK
 
 
@@ -274,7 +293,23 @@ def build_parser() -> argparse.ArgumentParser:
     ide.add_argument("-o", "--output", required=True, help="parameter file to write (TOML)")
     ide.add_argument("--rig", help="base rig name or file (default: the log's rig)")
     ide.add_argument("--what", nargs="*", help="parameters to fit (default: all the data support)")
+    ide.add_argument("--config", help="rig config (TOML) mapping foreign topics/columns to channels (as `run --config`)")
     ide.set_defaults(func=_cmd_identify)
+
+    tpl = sub.add_parser("rig-template", help="print a commented standalone rig file to fill in (pneumatic|chemofluidic)",
+                         description="Print a complete rig parameter file with a comment per value; fill it in "
+                                     "and use it with `run --params FILE`, `identify --rig FILE` or from a rig "
+                                     "config ([rig] parameters = \"FILE\").  See docs/YOUR_OWN_RIG.md.")
+    tpl.add_argument("kind", choices=("pneumatic", "chemofluidic"))
+    tpl.set_defaults(func=_cmd_rig_template)
+
+    sug = sub.add_parser("suggest-config", help="draft a rig config (TOML) for a foreign CSV/MCAP log",
+                         description="Read a log's columns or topics, match them to canonical channels by name, "
+                                     "unit and value range, and print a draft rig config with a comment per line "
+                                     "(why, how sure).  Check it with `inspect LOG --config DRAFT`.")
+    sug.add_argument("log", help="the log file (.csv, .tsv, .txt, .mcap)")
+    sug.add_argument("--rig-file", help="rig parameter file the draft's [rig] parameters names (default: my_rig.toml)")
+    sug.set_defaults(func=_cmd_suggest_config)
 
     bat = sub.add_parser("batch", help="every log under folders/files through `run`, in parallel, incremental",
                          description="Process every log (*.mcap, *.csv, recursively) under the inputs as `run` "

@@ -68,6 +68,7 @@ from pipeline.observe.offline import (DEFAULT_INITIAL_PRESSURE, OBSERVERS, UKF_M
                                       run_observers)
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig, load_rig
 from pipeline.replay.models import replay_log
+from pipeline.replay.nonservo import analyse_non_servo
 from pipeline.replay.tracking import (DEFAULT_SETTLE, compare_pair, find_partner, frequency_response,
                                       tracking_metrics)
 
@@ -117,20 +118,28 @@ def condition_log(log: Log, derivative_method: str | None = "auto", differentiat
 
 
 def _rig_for(log: Log, params: str | os.PathLike | None) -> tuple[PneumaticRig | ChemofluidicRig, dict[str, Any]]:
-    if params is not None:
-        rig = load_rig(params)
-        from pipeline.logformat import file_sha256
+    from pipeline.errors import ParameterError
+    from pipeline.logformat import file_sha256
+    from pipeline.physics.rig_template import NO_RIG_HELP, rig_reference
 
-        p = Path(params)
-        info = {"name": rig.name, "from": "params", "parameters_file": str(p.resolve()),
-                "parameters_sha256": file_sha256(p) if p.is_file() else None,
-                "log_rig": log.metadata.get("rig")}
-    else:
-        name = log.metadata.get("rig")
-        if not name:
-            raise BadInputError("the log's metadata names no rig; pass params=<rig file> (run --params FILE)")
-        rig = load_rig(str(name))
+    ref = rig_reference(log.metadata, params)
+    if ref is None:
+        raise BadInputError(f"the log's metadata names no rig; {NO_RIG_HELP}")
+    source, origin = ref
+    try:
+        rig = load_rig(source)
+    except ParameterError as exc:
+        if origin == "log metadata" and "no rig" in str(exc):
+            raise BadInputError(f"the log names rig {source!r}, which is no packaged rig and no file; "
+                                f"{NO_RIG_HELP}") from None
+        raise
+    if origin == "log metadata":
         info = {"name": rig.name, "from": "log metadata", "parameters_file": None}
+    else:
+        p = Path(source)
+        info = {"name": rig.name, "from": "params" if origin == "params" else "rig config",
+                "parameters_file": str(p.resolve()), "parameters_sha256": file_sha256(p) if p.is_file() else None,
+                "log_rig": log.metadata.get("rig")}
     info["kind"] = "pneumatic" if isinstance(rig, PneumaticRig) else "chemofluidic"
     return rig, info
 
@@ -319,9 +328,9 @@ def validate_summary(summary: dict[str, Any]) -> None:
             fail(f"criteria[{i}].status", f"{entry['status']!r} does not match passed={entry['passed']!r}")
         if entry["passed"] is None and not entry.get("reason"):
             fail(f"criteria[{i}].reason", "a skipped criterion must say why")
-    failed = any(e["passed"] is False for e in summary["criteria"])
-    if summary["status"] != (1 if failed else 0):
-        fail("status", f"{summary['status']} does not match the criteria (a failed one: {failed})")
+    expected = VERDICTS[run_verdict(summary["criteria"])]
+    if summary["status"] != expected:
+        fail("status", f"{summary['status']} does not match the criteria (their verdict: {expected})")
     try:
         json.dumps(summary, allow_nan=False)
     except ValueError as exc:
@@ -733,6 +742,10 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
     reservoir = _reservoir(cond, settings)
     if reservoir is not None:
         metrics["reservoir"] = reservoir
+    # a log of no known kind without a valve command: pressure statistics, leak-down; any log with force: friction
+    extra, notes = analyse_non_servo(cond, rig, servo=servo or bool(kind))
+    metrics.update(extra)
+    warnings.extend(notes)
     lap("tracking")
 
     if implausible:

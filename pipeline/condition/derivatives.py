@@ -231,7 +231,8 @@ def estimate_derivatives(time: np.ndarray, position: np.ndarray, method: str = "
         the time spent and, per segment, its time range, the noise RMS found and
         the method and parameters used for each derivative with the predicted
         RMS error.  A segment under 256 samples is tuned with the spectrum of
-        the longest segment (same sensor, same motion).
+        the longest segment (same sensor, same motion), unless that one shows
+        no signal band (the piston at rest): then with its own samples.
     """
     if method not in DERIVATIVE_METHODS:
         raise MethodError(f"derivative method must be one of {', '.join(DERIVATIVE_METHODS)}, got {method!r}")
@@ -259,9 +260,12 @@ def estimate_derivatives(time: np.ndarray, position: np.ndarray, method: str = "
         if seg is longest and shared is not None:
             spectrum, tunings = shared
             own_done = done
-        elif n >= MIN_TUNING_SAMPLES or (shared is None and n >= 8):
+        elif n >= MIN_TUNING_SAMPLES or (n >= 8 and (shared is None or not shared[0].bandwidth_hz > 0.0)):
+            # a lender with no signal band (the piston held still) says nothing about a moving segment
             spectrum = position_spectrum(x[seg], dt)
             tunings, own_done = _tune(x[seg], spectrum, method, kalman_order, kalman_tuning)
+            if n < MIN_TUNING_SAMPLES and shared is not None:
+                record["tuning_from"] = "own samples (the longest segment shows no motion)"
         elif shared is not None:
             spectrum, tunings = shared
             record["tuning_from"] = "longest segment"

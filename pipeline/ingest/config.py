@@ -17,7 +17,9 @@ File layout (every key optional unless marked)::
     native_names = true                      # sources named like canonical channels map to them
 
     [rig]                                    # metadata copied into the canonical log
-    name = "lab_cylinder"                    #   -> metadata["rig"]
+    name = "lab_cylinder"                    #   -> metadata["rig"] (a packaged rig name, or just a label)
+    parameters = "lab_cylinder.toml"         #   the rig file (relative to this config) run/identify use;
+                                             #   `python -m pipeline rig-template pneumatic` prints one
     experiment = "step_10mm"                 #   -> metadata["experiment"]
     description = "..."                      #   any other key -> metadata[key]
 
@@ -462,6 +464,14 @@ def parse_config(document: Mapping[str, Any], path: str | os.PathLike[str] | Non
     for key, value in r.table(doc.get("rig", {}), "rig").items():
         if isinstance(value, float) and not math.isfinite(value):
             raise r.error(f"rig.{key}", "must be finite")
+        if key == "parameters":  # a standalone rig file, relative to this config
+            text = r.string(value, "rig.parameters")
+            target = Path(text) if Path(text).is_absolute() or where is None else where.parent / text
+            if not target.is_file():
+                raise r.error("rig.parameters", f"rig file {text!r} not found ({target}); "
+                                                "`python -m pipeline rig-template pneumatic` prints one")
+            metadata["rig_parameters"] = str(target.resolve())
+            continue
         metadata["rig" if key == "name" else key] = value
 
     required = r.strings(doc.get("required", []), "required")

@@ -392,3 +392,18 @@ def force_error_observer_chemofluidic(time, position, velocity, acceleration, va
     return _run(t, x, v, acc, a, pr, pa0, pb0, rig.cylinder, rig.load, rig.valve.discharge_coefficient,
                 rig.atmospheric_pressure, oc, (gas.gamma - 1.0) * h, gas.gamma, (gas.gamma - 1.0) * q,
                 rig.atmospheric_pressure, HEAT_LOSS_RAMP, limit, split)
+
+
+def measured_force_acceleration(acceleration, load_force, mass: float):
+    """The acceleration that makes eq. (10)'s F_p include a measured external load (the ``force`` channel).
+
+    With a load cell on the rod measuring F_load (+ toward +x), eq. (1) reads
+    M a + B v + F_c sgn(v) = P_a A_a - P_b A_b - P_atm A_r + F_load, so the pressure
+    force the motion requires is F_p - F_load.  F_p is linear in a, so the
+    measured-force variant of the observer is the same observer fed
+    a - F_load / M.  Samples without a force reading (NaN) keep ``a``.
+    """
+    a = np.asarray(acceleration, dtype=float)
+    f = np.asarray(load_force, dtype=float)
+    return np.where(np.isfinite(f), a - f / float(mass), a)
+

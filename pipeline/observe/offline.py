@@ -250,8 +250,15 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
                 skipped[name] = "no acceleration channel (logged or estimated)"
                 continue
             fn = force_error_observer_pneumatic if pneumatic else force_error_observer_chemofluidic
+            acceleration = inputs.acceleration
+            if log.has("force"):  # measured-force variant (load cell on the rod): force_error.py
+                from pipeline.observe.force_error import measured_force_acceleration
+
+                load = np.interp(t, log.time, log.channel("force"), left=np.nan, right=np.nan)
+                acceleration = measured_force_acceleration(acceleration, load, rig.load.mass)
+                description["force_error_variant"] = "measured force (the log's force channel)"
             estimates[name] = fn(t, inputs.position, inputs.velocity,
-                                 inputs.acceleration, inputs.valve_area, inputs.supply_pressure, rig,
+                                 acceleration, inputs.valve_area, inputs.supply_pressure, rig,
                                  initial_pressure=p0)
         elif name == "ukf":
             if ukf_max_samples is not None and t.size > ukf_max_samples:
