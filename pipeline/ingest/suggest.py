@@ -144,36 +144,29 @@ def _by_range(values: np.ndarray) -> tuple[str | None, str | None, str]:
 
 
 def _match(name: str, unit: str | None, values: np.ndarray, headerless: bool) -> Suggestion:
+    """The channel, unit and gauge flag of one source, with the reason and a confidence for the unit."""
     bare, unit = _split_name(name, unit)
+    unit_note = "from the file (sure)" if unit else ""
     dim = _dimension(unit)
     channel = None if headerless else _channel_by_name(bare)
     why = f"name {bare!r}" if channel else ""
-    confidence = "likely" if channel else "guess"
     if channel is None and dim is not None:
         channel = {"Pa": "pressure_a", "N": "force", "m": "position", "m/s": "velocity"}.get(dim)
-        if channel:
-            why = f"unit {unit!r}"
+        why = f"unit {unit!r}" if channel else ""
     if channel is None or (unit is None and headerless):
         channel, guessed_unit, note = _by_range(values)
         if channel is None:
             return Suggestion(name, None, None, None, note, "none")
-        unit = unit or guessed_unit
-        why, confidence = note, "guess"
+        unit, why, unit_note = unit or guessed_unit, note, "from the value range (guess)"
     elif unit is None:
-        expected = {"Pa": ("bar", "at most 20 bar"), "N": ("N", "any"), "m": ("mm", "at most 1000 mm"),
-                    "m/s": ("mm/s", "any"), "m**2": ("mm^2", "any")}
-        si = _dimension({"force": "N"}.get(channel, "Pa" if channel.startswith("pressure") else "m"))
-        unit = expected.get(si or "", ("", ""))[0] or None
-        why += f"; no unit in the file: {unit} assumed (guess)"
-        confidence = "guess"
-    elif channel and _dimension(unit) not in (None, _dimension({"force": "N"}.get(channel, "m")),) \
-            and not channel.startswith("pressure"):
-        confidence = "guess"
+        defaults = {"force": "N", "velocity": "mm/s", "valve_area": "mm^2", "spool_position": "mm"}
+        unit = defaults.get(channel, "bar" if channel.startswith("pressure") else "mm")
+        unit_note = "no unit in the file: assumed (guess)"
     gauge = None
     if channel.startswith("pressure") and unit:
         gauge, note = _pressure_gauge(values, unit)
         why += f"; {note}"
-    return Suggestion(name, channel, unit, gauge, why, confidence)
+    return Suggestion(name, channel, unit, gauge, why, unit_note)
 
 
 def _read_sources(path: Path):
@@ -259,7 +252,7 @@ def suggest_config(path: str | os.PathLike, *, rig_file: str | None = None) -> D
             continue
         lines += ["", f"[channels.{s.channel}]   # {s.why}", f"source = {_q(s.source)}"]
         if s.unit:
-            lines.append(f"unit = {_q(s.unit)}   # ({s.confidence})")
+            lines.append(f"unit = {_q(s.unit)}   # {s.confidence}")
         if s.gauge is not None:
             lines.append(f"gauge = {'true' if s.gauge else 'false'}")
     if ignore:
