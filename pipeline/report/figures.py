@@ -606,4 +606,6 @@ def report_figures(summary: Mapping[str, Any], derived: pd.DataFrame, *,
                     lambda: _replay_figure(summary, tr, valves=valves), lambda: _derivatives_figure(summary, tr),
                     lambda: _bode_figure(summary), lambda: _water_figure(summary),
                     lambda: _signals_figure(summary, tr)]
-    return [fig for fig in (b() for b in builders) if fig is not None]
+    from pipeline.report.nonservo_figures import extra_figures  # force, friction map, leak-down (issue 10)
+
+    return [fig for fig in (b() for b in builders) if fig is not None] + extra_figures(summary, tr)
