@@ -13,6 +13,7 @@ What a command that writes into ``OUT`` promises (issue 10, docs/REPORTS.md):
   releases it when the process dies, even on ``kill -9``) and writes the holder
   (pid, host, command, start time) into it; a second ``run`` or ``batch`` into the
   same ``OUT`` stops with :class:`OutputLockedError` (exit 2) naming that holder.
+  ``run`` removes the file when it is done (``batch`` keeps its ``OUT/.lock``).
 - **no stale outputs**: :func:`install_outputs` moves the files of this run from its
   temporary folder into ``OUT`` (each rename atomic, the summary last) and removes
   every known output name this run did not write (``report.html`` after a rerun
@@ -114,8 +115,9 @@ def _holder_text() -> str:
 class OutputLock:
     """``OUT/.lock`` held with ``flock`` for the life of the object (use as a context manager)."""
 
-    def __init__(self, outdir: str | os.PathLike, name: str = LOCK_NAME) -> None:
+    def __init__(self, outdir: str | os.PathLike, name: str = LOCK_NAME, *, remove: bool = True) -> None:
         self.path = Path(outdir) / name
+        self.remove = remove
         self._stream: IO[str] | None = None
 
     def acquire(self) -> OutputLock:
@@ -144,8 +146,11 @@ class OutputLock:
     def release(self) -> None:
         if self._stream is not None:
             try:
-                self._stream.seek(0)
-                self._stream.truncate()
+                if self.remove:  # unlinked while still held: the next holder makes a fresh file
+                    self.path.unlink(missing_ok=True)
+                else:
+                    self._stream.seek(0)
+                    self._stream.truncate()
             except OSError:
                 pass
             self._stream.close()  # closing drops the flock

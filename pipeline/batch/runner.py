@@ -595,7 +595,7 @@ def _lock(outdir: Path) -> Any:
     from pipeline.outputs import OutputLockedError as Held
 
     try:
-        return OutputLock(outdir, LOCK_NAME).acquire()
+        return OutputLock(outdir, LOCK_NAME, remove=False).acquire()
     except Held as exc:
         raise OutputLockedError(str(exc)) from None
 

@@ -146,5 +146,5 @@ def test_interrupt_exits_with_one_line_and_no_partial_files(tmp_path, sig, code)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == code, err
     assert err.strip().splitlines() == [f"interrupted by {sig.name}: stopped; nothing partial left in {out}"]
-    assert sorted(p.name for p in out.iterdir()) == [".lock"]
+    assert sorted(p.name for p in out.iterdir()) == []  # no output, and the lock released with the process
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.run-")]
