@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from pipeline import __version__
-from pipeline.errors import EXIT_BAD_INPUT, EXIT_CRITERION_FAILED, EXIT_INTERNAL, EXIT_OK, PipelineError
+from pipeline.errors import EXIT_BAD_INPUT, EXIT_CRITERION_FAILED, EXIT_INTERNAL, EXIT_OK, EXIT_UNCHECKED, PipelineError
 
 
 def _fmt_metric(metrics: dict, key: str, unit: str, display: str, digits: int = 2) -> str:
@@ -126,7 +126,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                      derivatives=args.derivatives, initial_pressure=initial if initial is not None else 101325.0,
                      partner=args.partner, valve_source=args.valve_source, report=not args.no_report,
                      chunk_seconds=args.chunk_seconds,
-                     progress={"auto": None, "bar": True, "none": False}[args.progress])
+                     progress={"auto": None, "bar": True, "none": False}[args.progress],
+                     differentiator_cutoff=args.differentiator_cutoff)
     crit = result.summary.get("criteria", [])
     for c in crit:
         mark = {True: "PASS", False: "FAIL", None: "skip"}[c.get("passed")]
@@ -140,22 +141,46 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"{mark:4s}  {c.get('name', '?'):40s} {detail}")
     passed = sum(c.get("passed") is True for c in crit)
     failed = sum(c.get("passed") is False for c in crit)
+    skipped = len(crit) - passed - failed
     report = f"; report {result.paths['report.html']}" if "report.html" in result.paths else ""
-    print(f"{passed} passed, {failed} failed; outputs in {args.output}{report}")
-    return EXIT_CRITERION_FAILED if result.status else EXIT_OK
+    verdict = result.summary.get("verdict", "failed" if result.status else "passed").upper()
+    print(f"{verdict}: {passed} passed, {failed} failed, {skipped} skipped; outputs in {args.output}{report}")
+    if result.status == EXIT_UNCHECKED:
+        for why in result.summary.get("unchecked_reasons", [])[:5]:
+            print(f"  unchecked: {why}")
+    return result.status
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
     from pipeline.replay.identify import identify_to_file
 
     what = tuple(args.what) if args.what else None
-    result, path = identify_to_file(args.log, args.output, args.rig, what=what)
+    log = args.log
+    if args.config:  # a foreign layout: read it with the rig config (its [rig] parameters name the rig file)
+        from pipeline.ingest import read_log
+
+        log = read_log(args.log, args.config)
+    result, path = identify_to_file(log, args.output, args.rig, what=what)
     for p in result.parameters.values():
         nominal = "" if p.nominal is None else f"  (rig: {p.nominal:.6g})"
         print(f"{p.name:32s} {p.value:.6g} +/- {p.std:.2g}{nominal}")
     for w in result.warnings:
         print(f"warning: {w}", file=sys.stderr)
     print(f"wrote {path}; use it with `python -m pipeline run LOG --params {path}`")
+    return EXIT_OK
+
+
+def _cmd_rig_template(args: argparse.Namespace) -> int:
+    from pipeline.physics.rig_template import rig_template
+
+    sys.stdout.write(rig_template(args.kind))
+    return EXIT_OK
+
+
+def _cmd_suggest_config(args: argparse.Namespace) -> int:
+    from pipeline.ingest.suggest import suggest_config
+
+    sys.stdout.write(suggest_config(args.log, rig_file=args.rig_file).text)
     return EXIT_OK
 
 
@@ -216,7 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m pipeline",
         description="Actuator-rig logs to validation reports (pneumatic and H2O2 chemofluidic servo actuators).",
-        epilog="Exit codes: 0 ok, 1 a criterion or checksum failed, 2 bad input, 3 internal error.",
+        epilog="Exit codes: 0 ok, 1 a criterion or checksum failed, 2 bad input, 3 internal error, "
+               "4 unchecked (no criterion could be evaluated), 130/143 interrupted (SIGINT/SIGTERM).",
     )
     parser.add_argument("--version", action="version", version=f"pipeline {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="<command>")
@@ -244,7 +270,9 @@ def build_parser() -> argparse.ArgumentParser:
                                      "compute the audit and tracking metrics and the pass/fail criteria; write "
                                      "OUT/summary.json, OUT/derived.parquet, OUT/derived.mcap and the HTML "
                                      "report OUT/report.html.",
-                         epilog="Exit codes: 0 all criteria pass, 1 a criterion failed, 2 bad input.")
+                         epilog="Exit codes: 0 all criteria pass, 1 a criterion failed, 2 bad input (also: OUT is "
+                                "a file, not writable or locked by another run), 4 unchecked (no criterion could "
+                                "be evaluated on plausible data), 130/143 interrupted.")
     run.add_argument("log", help="the log file (.mcap, .csv)")
     run.add_argument("-o", "--output", required=True, help="output folder")
     run.add_argument("--params", help="rig parameter file (e.g. written by `identify`) used instead of the log's rig")
@@ -264,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "docs/LONG_LOGS.md)")
     run.add_argument("--progress", choices=("auto", "bar", "none"), default="auto",
                      help="a progress bar per stage on stderr: auto = on a terminal (default: %(default)s)")
+    run.add_argument("--differentiator-cutoff", type=float, default=50.0, metavar="HZ",
+                     help="cut-off of the emulated analog differentiator (default: the rig's %(default)s Hz; "
+                          "skipped with a recorded reason when the log's rate is too low for it)")
     run.set_defaults(func=_cmd_run)
 
     ide = sub.add_parser("identify", help="fit the observer's parameters from a run with pressure sensors",
@@ -274,7 +305,23 @@ def build_parser() -> argparse.ArgumentParser:
     ide.add_argument("-o", "--output", required=True, help="parameter file to write (TOML)")
     ide.add_argument("--rig", help="base rig name or file (default: the log's rig)")
     ide.add_argument("--what", nargs="*", help="parameters to fit (default: all the data support)")
+    ide.add_argument("--config", help="rig config (TOML) mapping foreign topics/columns to channels (as `run --config`)")
     ide.set_defaults(func=_cmd_identify)
+
+    tpl = sub.add_parser("rig-template", help="print a commented standalone rig file to fill in (pneumatic|chemofluidic)",
+                         description="Print a complete rig parameter file with a comment per value; fill it in "
+                                     "and use it with `run --params FILE`, `identify --rig FILE` or from a rig "
+                                     "config ([rig] parameters = \"FILE\").  See docs/YOUR_OWN_RIG.md.")
+    tpl.add_argument("kind", choices=("pneumatic", "chemofluidic"))
+    tpl.set_defaults(func=_cmd_rig_template)
+
+    sug = sub.add_parser("suggest-config", help="draft a rig config (TOML) for a foreign CSV/MCAP log",
+                         description="Read a log's columns or topics, match them to canonical channels by name, "
+                                     "unit and value range, and print a draft rig config with a comment per line "
+                                     "(why, how sure).  Check it with `inspect LOG --config DRAFT`.")
+    sug.add_argument("log", help="the log file (.csv, .tsv, .txt, .mcap)")
+    sug.add_argument("--rig-file", help="rig parameter file the draft's [rig] parameters names (default: my_rig.toml)")
+    sug.set_defaults(func=_cmd_suggest_config)
 
     bat = sub.add_parser("batch", help="every log under folders/files through `run`, in parallel, incremental",
                          description="Process every log (*.mcap, *.csv, recursively) under the inputs as `run` "
@@ -282,7 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      "OUT/runs/<key>/, OUT/summary.json, OUT/index.html, OUT/junit.xml. Logs whose "
                                      "output is complete and unchanged are reused (see docs/BATCH.md).",
                          epilog="Exit codes: 0 all logs passed, 1 some criterion failed, 2 some log could not be "
-                                "processed (or bad options).")
+                                "processed (or bad options, OUT unusable or locked), 4 some log unchecked and "
+                                "none failed, 130/143 interrupted.")
     bat.add_argument("inputs", nargs="+", help="log files and/or folders (searched recursively)")
     bat.add_argument("-o", "--output", required=True, help="output folder")
     bat.add_argument("-w", "--workers", type=int, default=None, help="local worker processes (default: 2 or CPU count)")
@@ -334,8 +382,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_BAD_INPUT
+    from pipeline.outputs import Interrupted, interruptible
+
     try:
-        return args.func(args)
+        with interruptible():  # SIGINT/SIGTERM -> exit 130/143, one line, temporary files removed
+            return args.func(args)
+    except Interrupted as exc:
+        where = getattr(args, "output", None)
+        print(f"interrupted by {exc}: stopped; nothing partial left"
+              + (f" in {where}" if where else ""), file=sys.stderr)
+        return exc.exit_code
     except PipelineError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_code

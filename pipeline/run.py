@@ -54,6 +54,7 @@ from pipeline.analyse import Analysis, analyse, condition_log, read_input, rig_i
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Log
 from pipeline.options import RunOptions
+from pipeline.outputs import guarded_output, install_outputs
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig, load_rig
 from pipeline.summary_schema import SCHEMA_VERSION, SUMMARY_KEYS, validate_summary
 from pipeline.summary_schema import clean_json as _clean
@@ -62,6 +63,8 @@ SUMMARY_NAME = "summary.json"
 PARQUET_NAME = "derived.parquet"
 MCAP_NAME = "derived.mcap"
 REPORT_NAME = "report.html"
+#: Every file a run may write into OUT (a rerun removes those it does not rewrite).
+RUN_OUTPUTS = (SUMMARY_NAME, PARQUET_NAME, MCAP_NAME, REPORT_NAME)
 #: Topic prefix of the derived MCAP.
 DERIVED_PREFIX = "/derived"
 #: Channel groups written to the derived MCAP.
@@ -83,15 +86,31 @@ class RunResult:
 
 
 def load_rig_for(log: Log, params: str | os.PathLike | None) -> tuple[PneumaticRig | ChemofluidicRig, dict[str, Any]]:
-    """The rig of ``params`` (a parameter file) or else the one the log's metadata names, and its record."""
-    if params is not None:
-        rig = load_rig(params)
+    """The rig of ``params``, of the rig config's ``[rig]``, or the one the log's metadata names, and its record."""
+    from pipeline.errors import ParameterError
+    from pipeline.logformat import file_sha256
+    from pipeline.physics.rig_template import NO_RIG_HELP, rig_reference
+
+    ref = rig_reference(log.metadata, params)
+    if ref is None:
+        raise BadInputError(f"the log's metadata names no rig; {NO_RIG_HELP}")
+    source, origin = ref
+    try:
+        rig = load_rig(source)
+    except ParameterError as exc:
+        if origin == "log metadata" and "no rig" in str(exc):
+            raise BadInputError(f"the log names rig {source!r}, which is no packaged rig and no file; "
+                                f"{NO_RIG_HELP}") from None
+        raise
+    if origin == "log metadata":
+        info = {"name": rig.name, "from": "log metadata", "parameters_file": None}
     else:
-        name = log.metadata.get("rig")
-        if not name:
-            raise BadInputError("the log's metadata names no rig; pass params=<rig file> (run --params FILE)")
-        rig = load_rig(str(name))
-    return rig, rig_info_for(rig, params, log.metadata.get("rig"))
+        p = Path(source)
+        info = {"name": rig.name, "from": "params" if origin == "params" else "rig config",
+                "parameters_file": str(p.resolve()), "parameters_sha256": file_sha256(p) if p.is_file() else None,
+                "log_rig": log.metadata.get("rig")}
+    info["kind"] = "pneumatic" if isinstance(rig, PneumaticRig) else "chemofluidic"
+    return rig, info
 
 
 # ------------------------------------------------------------------------------------------- derived MCAP
@@ -424,9 +443,7 @@ def write_outputs(analysis: Analysis, outdir: str | os.PathLike,
             report_seconds = _time.perf_counter() - start
         names = ([PARQUET_NAME] + ([MCAP_NAME] if opts.write_mcap else []) + ([REPORT_NAME] if opts.report else [])
                  + [SUMMARY_NAME])
-        for name in names:
-            os.replace(tmp / name, out / name)
-            paths[name] = out / name
+        paths.update(install_outputs(tmp, out, names, RUN_OUTPUTS, SUMMARY_NAME))  # stale outputs removed
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return RunResult(analysis.status, summary, paths, report_seconds)
@@ -434,6 +451,7 @@ def write_outputs(analysis: Analysis, outdir: str | os.PathLike,
 
 # ------------------------------------------------------------------------------------------- run_log
 
+@guarded_output("outdir")  # OUT checked and locked before any work (pipeline/outputs.py)
 def run_log(path: str | os.PathLike, outdir: str | os.PathLike, options: RunOptions | None = None,
             **overrides: Any) -> RunResult:
     """Audit one log end to end and write ``outdir/summary.json``, ``derived.parquet``, ``derived.mcap``, ``report.html``.
