@@ -35,14 +35,18 @@ import numpy as np
 import pandas as pd
 
 from pipeline import __version__
-from pipeline.criteria import CriteriaConfig, evaluate, exit_status, load_criteria
+from pipeline.condition.plausibility import reasons as plausibility_reasons
+from pipeline.condition.plausibility import screen
+from pipeline.criteria import VERDICTS, CriteriaConfig, evaluate, load_criteria, run_verdict, status_text, unchecked_reasons
 from pipeline.kinds import is_servo, log_kind
 from pipeline.log import CHANNELS, Log
-from pipeline.observe.audit import audit_chamber
+from pipeline.observe.audit import DEFAULT_MAX_LAG, audit_chamber
 from pipeline.observe.offline import ObserverRun, run_observers
 from pipeline.options import RunOptions
-from pipeline.physics.params import ChemofluidicRig, PneumaticRig
+from pipeline.errors import BadInputError
+from pipeline.physics.params import ChemofluidicRig, PneumaticRig, load_rig
 from pipeline.replay.models import replay_log
+from pipeline.replay.nonservo import analyse_non_servo
 from pipeline.replay.tracking import compare_pair, find_partner, frequency_response, tracking_metrics
 from pipeline.summary_schema import SCHEMA_VERSION, clean_json
 
@@ -72,6 +76,7 @@ class Analysis:
     derived: dict[str, np.ndarray]
     criteria: list[dict[str, Any]]
     status: int
+    verdict: str  # passed / failed / unchecked (pipeline.criteria.run_verdict)
     timings: dict[str, float] = field(default_factory=dict)
 
     def frame(self) -> pd.DataFrame:
@@ -87,7 +92,9 @@ class Analysis:
             "schema_version": SCHEMA_VERSION,
             "software_version": __version__,
             "status": self.status,
-            "status_text": "all evaluated criteria passed" if self.status == 0 else "at least one criterion failed",
+            "status_text": status_text(self.verdict),
+            "verdict": self.verdict,
+            **({"unchecked_reasons": unchecked_reasons(self.criteria)} if self.verdict == "unchecked" else {}),
             "source": {"file": str(src.resolve()), "name": src.name, "sha256": md.get("sha256"),
                        "bytes": src.stat().st_size, "format": md.get("source_format")},
             "rig": self.rig_info,
@@ -116,11 +123,12 @@ def read_input(path: str | os.PathLike, config: Any = None) -> Log:
     return read_log(path, config)
 
 
-def condition_log(log: Log, derivative_method: str | None = "auto") -> Log:
+def condition_log(log: Log, derivative_method: str | None = "auto", differentiator_cutoff: float = 50.0) -> Log:
     """The condition stage (uniform grid; derivatives only when the log has a position)."""
     from pipeline.condition import condition
 
-    return condition(log, derivative_method=derivative_method if log.has("position") else None)
+    return condition(log, derivative_method=derivative_method if log.has("position") else None,
+                     differentiator_cutoff_hz=differentiator_cutoff)
 
 
 def rig_info_for(rig: Rig, params: str | os.PathLike | None, log_rig: Any = None) -> dict[str, Any]:
@@ -135,6 +143,34 @@ def rig_info_for(rig: Rig, params: str | os.PathLike | None, log_rig: Any = None
         info = {"name": rig.name, "from": "log metadata", "parameters_file": None}
     info["kind"] = "pneumatic" if isinstance(rig, PneumaticRig) else "chemofluidic"
     return info
+
+
+def load_rig_for(log: Log, params: str | os.PathLike | None) -> tuple[Rig, dict[str, Any]]:
+    """The rig of ``params``, of the rig config's ``[rig]``, or the one the log's metadata names, and its record."""
+    from pipeline.errors import ParameterError
+    from pipeline.logformat import file_sha256
+    from pipeline.physics.rig_template import NO_RIG_HELP, rig_reference
+
+    ref = rig_reference(log.metadata, params)
+    if ref is None:
+        raise BadInputError(f"the log's metadata names no rig; {NO_RIG_HELP}")
+    source, origin = ref
+    try:
+        rig = load_rig(source)
+    except ParameterError as exc:
+        if origin == "log metadata" and "no rig" in str(exc):
+            raise BadInputError(f"the log names rig {source!r}, which is no packaged rig and no file; "
+                                f"{NO_RIG_HELP}") from None
+        raise
+    if origin == "log metadata":
+        info = {"name": rig.name, "from": "log metadata", "parameters_file": None}
+    else:
+        p = Path(source)
+        info = {"name": rig.name, "from": "params" if origin == "params" else "rig config",
+                "parameters_file": str(p.resolve()), "parameters_sha256": file_sha256(p) if p.is_file() else None,
+                "log_rig": log.metadata.get("rig")}
+    info["kind"] = "pneumatic" if isinstance(rig, PneumaticRig) else "chemofluidic"
+    return rig, info
 
 
 def experiment_settings(metadata: dict[str, Any]) -> dict[str, Any]:
@@ -169,14 +205,16 @@ def audit_observers(cond: Log, run: ObserverRun,
                                "the transducers were unplugged")
     if not has_truth:
         skipped["truth"] = "no truth/pressure_* channels (a rig log)"
+    # the lag search covers at least 5 samples each way at any rate (10 Hz: +/-0.5 s)
+    lag = {"max_lag": max(DEFAULT_MAX_LAG, 5.0 * float(np.median(np.diff(t))))} if t.size > 1 else {}
     for name, (pa, pb) in estimates.items():
         out[name] = {}
         for ch, est in (("a", pa), ("b", pb)):
             entry: dict[str, Any] = {}
             if has_meas:
-                entry["measured"] = audit_chamber(t, est, cond.channel(f"pressure_{ch}"), velocity)
+                entry["measured"] = audit_chamber(t, est, cond.channel(f"pressure_{ch}"), velocity, **lag)
             if has_truth:
-                entry["truth"] = audit_chamber(t, est, cond.channel(f"truth/pressure_{ch}"), velocity)
+                entry["truth"] = audit_chamber(t, est, cond.channel(f"truth/pressure_{ch}"), velocity, **lag)
             out[name][ch] = entry
     return out, skipped
 
@@ -247,7 +285,7 @@ def pair_verdict(path: Path, log: Log, tracking: dict[str, Any] | None, settings
 class Stages:
     """The two heavy stages :func:`analyse` calls; :mod:`pipeline.chunked` swaps in its chunked ones."""
 
-    condition: Callable[[Log, str | None], Log] = condition_log
+    condition: Callable[[Log, str | None, float], Log] = condition_log
     observers: Callable[..., ObserverRun] = run_observers
 
 
@@ -337,7 +375,8 @@ def analyse(log: Log, rig: Rig, options: RunOptions | None = None, *, rig_info: 
     src = Path(source if source is not None else log.metadata["source_file"])
     if rig_info is None:
         rig_info = rig_info_for(rig, options.params, log.metadata.get("rig"))
-    cond = stages.condition(log, options.derivative_method)
+    log, implausible = screen(log, rig)  # impossible samples masked and named (condition/plausibility.py)
+    cond = stages.condition(log, options.derivative_method, options.differentiator_cutoff)
     clock.lap("condition")
     md = cond.metadata
     settings = experiment_settings(md)
@@ -354,12 +393,22 @@ def analyse(log: Log, rig: Rig, options: RunOptions | None = None, *, rig_info: 
     metrics["replay_skipped"] = rep.skipped
     clock.lap("replay")
     _track(src, cond, settings, options, metrics)
+    # a log of no known kind without a valve command: pressure statistics, leak-down; any log with force: friction
+    extra, notes = analyse_non_servo(cond, rig, servo=is_servo(kind) or bool(kind))
+    metrics.update(extra)
+    warnings.extend(notes)
     clock.lap("tracking")
     clock.bar.close()
-    context = {"rig_kind": rig_info["kind"], "kind": kind, "settings": settings}
+    if implausible:
+        metrics["plausibility"] = implausible
+    rate = (md.get("condition") or {}).get("resample", {}).get("rate_hz")
+    context = {"rig_kind": rig_info["kind"], "kind": kind, "settings": settings,
+               "sample_time": 1.0 / float(rate) if rate else None,
+               "implausible": plausibility_reasons(implausible)}
     entries = evaluate(clean_json(metrics), context, crit)
+    verdict = run_verdict(entries)
     return Analysis(src, cond, rig, rig_info, options, crit, kind, settings, warnings, metrics, derived, entries,
-                    exit_status(entries), timings)
+                    VERDICTS[verdict], verdict, timings)
 
 
-__all__ = ["Analysis", "Stages", "analyse", "read_input", "condition_log", "rig_info_for", "experiment_settings"]
+__all__ = ["Analysis", "Stages", "analyse", "read_input", "condition_log", "load_rig_for", "rig_info_for", "experiment_settings"]

@@ -138,18 +138,19 @@ def estimate_derivatives_chunked(time: np.ndarray, position: np.ndarray, method:
 
 
 def condition_chunked(log: Log, derivative_method: str | None, chunk_seconds: float,
-                      progress: bool | None = False) -> Log:
+                      progress: bool | None = False, differentiator_cutoff: float = 50.0) -> Log:
     """:func:`pipeline.condition.condition` with the zero-lag derivatives estimated in chunks of ``chunk_seconds``."""
     from pipeline.condition import condition
 
     if derivative_method is None or not log.has("position"):
-        return condition(log, derivative_method=None)
+        return condition(log, derivative_method=None, differentiator_cutoff_hz=differentiator_cutoff)
 
     def chunked(time, position, method):
         dt = float(np.median(np.diff(time[: min(time.size, 10_000)])))
         return estimate_derivatives_chunked(time, position, method, int(round(chunk_seconds / dt)), progress)
 
-    return condition(log, derivative_method=derivative_method, derivative_estimator=chunked)
+    return condition(log, derivative_method=derivative_method, derivative_estimator=chunked,
+                     differentiator_cutoff_hz=differentiator_cutoff)
 
 
 def _slice_log(log: Log, part: slice) -> Log:
@@ -207,8 +208,7 @@ def run_observers_chunked(log: Log, rig: Any, chunk_seconds: float, progress: bo
 
 def analyse_chunked(src: str | os.PathLike, options: RunOptions, timings: dict[str, float]):
     """Ingest, then :func:`pipeline.analyse.analyse` with the chunked derivatives and observers."""
-    from pipeline.analyse import Stages, analyse
-    from pipeline.run import load_rig_for, read_input
+    from pipeline.analyse import Stages, analyse, load_rig_for, read_input
 
     start = _time.perf_counter()
     raw = read_input(src, options.config)
@@ -216,7 +216,7 @@ def analyse_chunked(src: str | os.PathLike, options: RunOptions, timings: dict[s
     rig, info = load_rig_for(raw, options.params)
     seconds = float(options.chunk_seconds)
     shown = options.progress
-    stages = Stages(condition=lambda log, method: condition_chunked(log, method, seconds, shown),
+    stages = Stages(condition=lambda log, method, cutoff: condition_chunked(log, method, seconds, shown, cutoff),
                     observers=lambda log, rig_, **kw: run_observers_chunked(log, rig_, seconds, shown, **kw))
     return analyse(raw, rig, options, rig_info=info, source=Path(src), timings=timings, stages=stages)
 

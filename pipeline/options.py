@@ -50,6 +50,8 @@ class RunOptions:
         chunk_seconds: None processes the log whole; a number processes it in time chunks of
             that length (bounded memory, :mod:`pipeline.chunked`).
         progress: a tqdm bar per stage on stderr (``None``: only when stderr is a terminal).
+        differentiator_cutoff: cut-off [Hz] of the emulated analog differentiator (the rig's 50 Hz); skipped
+            with a recorded reason when the log's rate cannot carry it (``condition.analog_emulation_skip_reason``).
     """
 
     params: str | os.PathLike | None = None
@@ -67,6 +69,7 @@ class RunOptions:
     report: bool = True
     chunk_seconds: float | None = None
     progress: bool | None = False
+    differentiator_cutoff: float = 50.0
 
     @classmethod
     def from_kwargs(cls, base: RunOptions | None = None, **kwargs: Any) -> RunOptions:
@@ -97,13 +100,16 @@ class RunOptions:
         c = self.chunk_seconds
         if c is not None and not (isinstance(c, (int, float)) and math.isfinite(c) and c > 0.0):
             raise BadInputError(f"chunk_seconds must be None or a finite number of seconds > 0, got {c!r}")
+        f = self.differentiator_cutoff
+        if not (isinstance(f, (int, float)) and math.isfinite(f) and f > 0.0):
+            raise BadInputError(f"differentiator_cutoff must be a finite frequency > 0 Hz, got {f!r}")
 
     def summary_record(self) -> dict[str, Any]:
         """The ``options`` block of summary.json."""
         return {"derivatives": self.derivatives, "initial_pressure": self.initial_pressure,
                 "valve_source": self.valve_source, "observers": list(self.observers),
                 "ukf_max_samples": self.ukf_max_samples, "derivative_method": self.derivative_method,
-                "settle": self.settle, "partner": str(self.partner) if self.partner is not None else None,
+                "settle": self.settle, "differentiator_cutoff": self.differentiator_cutoff, "partner": str(self.partner) if self.partner is not None else None,
                 "params": str(self.params) if self.params is not None else None}
 
 

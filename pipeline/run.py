@@ -50,7 +50,7 @@ import pandas as pd
 from numba import njit
 
 from pipeline import __version__
-from pipeline.analyse import Analysis, analyse, condition_log, read_input, rig_info_for
+from pipeline.analyse import Analysis, analyse, condition_log, load_rig_for, read_input, rig_info_for
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Log
 from pipeline.options import RunOptions
@@ -83,34 +83,6 @@ class RunResult:
     #: wall seconds of the HTML report (kernel start included); None without a report.  Not in summary.json,
     #: which the report itself displays and which must not change when the report is re-rendered.
     report_seconds: float | None = None
-
-
-def load_rig_for(log: Log, params: str | os.PathLike | None) -> tuple[PneumaticRig | ChemofluidicRig, dict[str, Any]]:
-    """The rig of ``params``, of the rig config's ``[rig]``, or the one the log's metadata names, and its record."""
-    from pipeline.errors import ParameterError
-    from pipeline.logformat import file_sha256
-    from pipeline.physics.rig_template import NO_RIG_HELP, rig_reference
-
-    ref = rig_reference(log.metadata, params)
-    if ref is None:
-        raise BadInputError(f"the log's metadata names no rig; {NO_RIG_HELP}")
-    source, origin = ref
-    try:
-        rig = load_rig(source)
-    except ParameterError as exc:
-        if origin == "log metadata" and "no rig" in str(exc):
-            raise BadInputError(f"the log names rig {source!r}, which is no packaged rig and no file; "
-                                f"{NO_RIG_HELP}") from None
-        raise
-    if origin == "log metadata":
-        info = {"name": rig.name, "from": "log metadata", "parameters_file": None}
-    else:
-        p = Path(source)
-        info = {"name": rig.name, "from": "params" if origin == "params" else "rig config",
-                "parameters_file": str(p.resolve()), "parameters_sha256": file_sha256(p) if p.is_file() else None,
-                "log_rig": log.metadata.get("rig")}
-    info["kind"] = "pneumatic" if isinstance(rig, PneumaticRig) else "chemofluidic"
-    return rig, info
 
 
 # ------------------------------------------------------------------------------------------- derived MCAP

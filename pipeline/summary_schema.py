@@ -17,7 +17,7 @@ import numpy as np
 from pipeline.errors import BadInputError
 
 #: Version of the summary.json layout (docs/SUMMARY_SCHEMA.md).  Bump the major on a breaking change.
-SCHEMA_VERSION = "1.1"
+SCHEMA_VERSION = "1.2"
 
 
 # ------------------------------------------------------------------------------------------- JSON helpers
@@ -69,8 +69,10 @@ def validate_summary(summary: dict[str, Any]) -> None:
             fail(key, f"has type {type(summary[key]).__name__}, expected {'/'.join(t.__name__ for t in types)}")
     if summary["schema_version"].split(".")[0] != SCHEMA_VERSION.split(".")[0]:
         fail("schema_version", f"{summary['schema_version']!r} is not version {SCHEMA_VERSION.split('.')[0]}.x")
-    if summary["status"] not in (0, 1):
-        fail("status", f"{summary['status']!r} is not 0 or 1")
+    from pipeline.criteria import VERDICTS, run_verdict
+
+    if summary["status"] not in VERDICTS.values():
+        fail("status", f"{summary['status']!r} is not 0, 1 or 4")
     if summary["completeness"] not in ("complete", "truncated", "corrupt"):
         fail("completeness", f"{summary['completeness']!r}")
     for key in ("file", "name", "sha256", "bytes"):
@@ -92,9 +94,9 @@ def validate_summary(summary: dict[str, Any]) -> None:
             fail(f"criteria[{i}].status", f"{entry['status']!r} does not match passed={entry['passed']!r}")
         if entry["passed"] is None and not entry.get("reason"):
             fail(f"criteria[{i}].reason", "a skipped criterion must say why")
-    failed = any(e["passed"] is False for e in summary["criteria"])
-    if summary["status"] != (1 if failed else 0):
-        fail("status", f"{summary['status']} does not match the criteria (a failed one: {failed})")
+    expected = VERDICTS[run_verdict(summary["criteria"])]
+    if summary["status"] != expected:
+        fail("status", f"{summary['status']} does not match the criteria (their verdict: {expected})")
     try:
         json.dumps(summary, allow_nan=False)
     except ValueError as exc:

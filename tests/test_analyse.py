@@ -59,4 +59,4 @@ def test_options_replace_and_summary_record():
     assert opts.report is False and opts.settle == 1.0 and base.settle == 0.5
     record = opts.summary_record()
     assert set(record) == {"derivatives", "initial_pressure", "valve_source", "observers", "ukf_max_samples",
-                           "derivative_method", "settle", "partner", "params"}
+                           "derivative_method", "settle", "differentiator_cutoff", "partner", "params"}

@@ -82,7 +82,7 @@ def test_chunked_analysis_equals_the_whole_log(long_log, tmp_path):
     source = tmp_path / "tiled.mcap"
     source.write_bytes(b"")
     whole = analyse(long_log, rig, opts, rig_info=info, source=source)
-    stages = Stages(condition=lambda log, m: condition_chunked(log, m, CHUNK),
+    stages = Stages(condition=lambda log, m, cutoff: condition_chunked(log, m, CHUNK, differentiator_cutoff=cutoff),
                     observers=lambda log, r, **kw: run_observers_chunked(log, r, CHUNK, **kw))
     chunked = analyse(long_log, rig, opts, rig_info=info, source=source, stages=stages)
     for name in ("energy", "force_error"):

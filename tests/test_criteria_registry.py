@@ -59,9 +59,9 @@ def test_rig_template_usable_with_params():
     import pandas as pd
 
     from pipeline.physics.rig_template import template_path
-    from pipeline.run import _rig_for
+    from pipeline.run import load_rig_for
 
     log = Log(pd.DataFrame({"position": [0.0]}, index=pd.Index([0.0], name="time")), {"rig": "lab_cylinder"})
-    rig, info = _rig_for(log, template_path("chemofluidic"))
+    rig, info = load_rig_for(log, template_path("chemofluidic"))
     assert rig.name == "my_chemofluidic_rig" and info["from"] == "params" and info["kind"] == "chemofluidic"
     assert info["log_rig"] == "lab_cylinder"

@@ -55,7 +55,8 @@ def test_install_outputs_removes_stale_outputs_and_puts_the_summary_last(tmp_pat
 
 
 def test_guarded_output_keeps_the_signature_and_locks_the_folder(tmp_path):
-    assert "report" in inspect.signature(run_log).parameters  # batch inspects it
+    # the decorator keeps run_log's own signature (it binds ``outdir`` by name)
+    assert list(inspect.signature(run_log).parameters)[:3] == ["path", "outdir", "options"]
 
     @guarded_output("out")
     def job(x, out):

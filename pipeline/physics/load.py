@@ -9,6 +9,8 @@ level, it stays at rest.  End stops at x = 0 and x = stroke are inelastic.
 
 from __future__ import annotations
 
+import numpy as np
+
 from numba import njit
 
 
@@ -39,3 +41,16 @@ def piston_acceleration(position, velocity, driving_force, cylinder, load, rest_
     if position >= cylinder.stroke and accel > 0.0 and velocity >= 0.0:
         return 0.0
     return accel
+
+
+def stribeck_friction(params, velocity):
+    """Stribeck friction force [N] at ``velocity`` [m/s]: Coulomb, static and viscous parts.
+
+    ``params`` = (F_c, F_s, v_s, b): Coulomb and static friction [N], Stribeck velocity [m/s],
+    viscous coefficient [N s/m]; F = (F_c + (F_s - F_c) exp(-(v/v_s)^2)) sign(v) + b v. The
+    dissertation's load model (Ch. II) has viscous friction only; this is the usual extension
+    used by the force-based friction identification (pipeline.replay.nonservo).
+    """
+    fc, fs, vs, b = params
+    v = np.asarray(velocity, dtype=float)
+    return (fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.sign(v) + b * v

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.log import Log
+from pipeline.physics.load import stribeck_friction as _stribeck
 
 #: Piston speed below which it counts as at rest [m/s].
 REST_SPEED = 2e-3
@@ -158,11 +159,6 @@ def _chamber_volume(log: Log, rig: Any, name: str, run: slice) -> float | None:
     x = float(np.nanmedian(log.channel("position")[run]))
     return (cyl.dead_volume_a + cyl.area_a * x) if name == "pressure_a" else (
         cyl.dead_volume_b + cyl.area_b * (cyl.stroke - x))
-
-
-def _stribeck(params: np.ndarray, v: np.ndarray) -> np.ndarray:
-    fc, fs, vs, b = params
-    return (fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.sign(v) + b * v
 
 
 def fit_friction(velocity: np.ndarray, friction: np.ndarray) -> dict[str, Any]:

@@ -32,7 +32,7 @@ def _friction_figure(friction: Mapping[str, Any]) -> ReportFigure | None:
     fmap = friction.get("map") if isinstance(friction, Mapping) else None
     if not fmap:
         return None
-    from pipeline.replay.nonservo import _stribeck
+    from pipeline.physics.load import stribeck_friction as _stribeck
 
     v = np.asarray(fmap["velocity"], dtype=float)
     fig, axes = _new_figure(1, size=(7.0, 4.0), sharex=False)

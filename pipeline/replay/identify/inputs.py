@@ -46,9 +46,11 @@ def _as_log(log: Log | str | os.PathLike) -> tuple[Log, str]:
 
 def _as_rig(rig, log: Log):
     if rig is None:
-        name = log.metadata.get("rig")
+        name = log.metadata.get("rig_parameters") or log.metadata.get("rig")
         if not name:
-            raise IdentificationError("no rig given and the log's metadata names none")
+            from pipeline.physics.rig_template import NO_RIG_HELP
+
+            raise IdentificationError(f"no rig given and the log's metadata names none; {NO_RIG_HELP}")
         rig = name
     if isinstance(rig, (str, os.PathLike)):
         return load_rig(rig), os.fspath(rig)

@@ -116,7 +116,10 @@ def identify_to_file(log: Log | str | os.PathLike, path: str | os.PathLike, rig=
     if isinstance(rig, (str, os.PathLike)):
         base = rig
     else:
-        base = log_obj.metadata.get("rig") or (rig.name if rig is not None else None)
+        base = (log_obj.metadata.get("rig_parameters") or log_obj.metadata.get("rig")
+                or (rig.name if rig is not None else None))
     if not base:
-        raise IdentificationError("no base rig for the parameter file: pass rig=")
+        from pipeline.physics.rig_template import NO_RIG_HELP
+
+        raise IdentificationError(f"no base rig for the parameter file; {NO_RIG_HELP}")
     return result, write_params(result, base, path)
