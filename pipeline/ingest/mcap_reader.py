@@ -80,6 +80,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.ingest import mcap_kernels as K
+from pipeline.ingest.mcap_batches import NativeBatchDecoder, is_native_batch_schema
 from pipeline.ingest.errors import DecodeError, FileEmptyError, IngestError, MagicError, NoMessagesError
 from pipeline.ingest.mcap_decode import (
     Batch,
@@ -746,7 +747,9 @@ class _McapFile:
         schema = self.schemas.get(ch.schema_id) if ch.schema_id else None
         enc = ch.message_encoding.lower()
         dec: Any
-        if enc == "json":
+        if enc == "json" and spec is None and schema is not None and is_native_batch_schema(schema.name, schema.encoding):
+            dec = NativeBatchDecoder(ch.topic, ch.metadata)  # our v2 layout: bulk path
+        elif enc == "json":
             data = schema.data if schema is not None and schema.encoding.lower() == "jsonschema" else None
             dec = JsonDecoder(ch.topic, ch.metadata, spec, data)
         elif enc == "protobuf":

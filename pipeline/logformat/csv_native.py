@@ -26,7 +26,7 @@ from pipeline.log import CHANNELS, Log
 from pipeline.logformat.atomic import atomic_output
 from pipeline.logformat.layout import (
     CSV_FORMAT_NAME,
-    FORMAT_VERSION,
+    CSV_FORMAT_VERSION,
     TIME_HEADER,
     checked_columns,
     checked_log_fields,
@@ -74,7 +74,7 @@ def write_csv(log: Log, path: str | os.PathLike[str], *, decimals: Mapping[str, 
 
     lines = [
         _comment("format", CSV_FORMAT_NAME),
-        _comment("format_version", FORMAT_VERSION),
+        _comment("format_version", CSV_FORMAT_VERSION),
         _comment("completeness", completeness),
         _comment("warnings", warnings),
     ]
@@ -134,8 +134,8 @@ def read_csv_native(path: str | os.PathLike[str]) -> Log:
         if not sep:
             raise BadInputError(f"{path}: comment line {line!r} is not '# key: <JSON>'")
         n_comments += 1
-    if comments.get("format") != CSV_FORMAT_NAME or comments.get("format_version") != FORMAT_VERSION:
-        raise BadInputError(f"{path}: not a native CSV v{FORMAT_VERSION} (first line '# format: \"{CSV_FORMAT_NAME}\"')")
+    if comments.get("format") != CSV_FORMAT_NAME or comments.get("format_version") != CSV_FORMAT_VERSION:
+        raise BadInputError(f"{path}: not a native CSV v{CSV_FORMAT_VERSION} (first line '# format: \"{CSV_FORMAT_NAME}\"')")
     if n_comments >= len(lines) or not lines[n_comments]:
         raise BadInputError(f"{path}: no header line")
     header = lines[n_comments].split(",")

@@ -19,13 +19,24 @@ from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Channel, Log
 from pipeline.units import format_unit
 
-#: Version of the native layout (MCAP and CSV).  Part of the MCAP header's
-#: library string, so it must change only when the layout does.
-FORMAT_VERSION = 1
+#: Version of the native MCAP layout written by default (1: one message per
+#: sample; 2: batched per-channel arrays).  Part of the MCAP header's library
+#: string, so it must change only when the layout does.  Both are read.
+FORMAT_VERSION = 2
+#: MCAP layout versions :func:`pipeline.logformat.read_mcap_native` reads.
+MCAP_FORMAT_VERSIONS = (1, 2)
+#: Version of the native CSV layout (unchanged since 1).
+CSV_FORMAT_VERSION = 1
 
-#: MCAP header ``library`` field: fixed, so that files do not change when the
-#: mcap package is upgraded (the default would embed its version).
-MCAP_LIBRARY = f"pipeline-logformat/{FORMAT_VERSION}"
+
+def mcap_library(version: int) -> str:
+    """MCAP header ``library`` field of layout ``version``: fixed, so that files do
+    not change when the mcap package is upgraded (the default would embed its version)."""
+    return f"pipeline-logformat/{version}"
+
+
+#: Header ``library`` of the default version.
+MCAP_LIBRARY = mcap_library(FORMAT_VERSION)
 #: MCAP header ``profile``: none of the well-known (ROS) profiles applies.
 MCAP_PROFILE = ""
 #: Value of ``format`` in the ``pipeline.logformat`` metadata record.

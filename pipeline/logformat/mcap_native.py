@@ -1,8 +1,12 @@
-"""The emulator's native MCAP layout: writer and a round-trip reader.
+"""The emulator's native MCAP layout: writer and a round-trip reader (versions 1 and 2).
 
-One topic per channel (``"/" + name``), one JSON message ``{"value": x}`` per
-sample, a JSON Schema per SI unit, ``Log.metadata`` in the metadata record
-``rig``.  See ``datasets/README.md`` for the full description.
+One topic per channel (``"/" + name``), a JSON Schema per SI unit,
+``Log.metadata`` in the metadata record ``rig``.  Version 2 (the default,
+:mod:`pipeline.logformat.mcap_v2`) batches up to 1000 samples of a channel
+into one ``{"t":[...],"value":[...]}`` message; version 1 writes one
+``{"value": x}`` message per sample.  Both carry message indexes, so that
+the indexed readers (@mcap/core's ``McapIndexedReader``, Foxglove) open them.
+See ``datasets/README.md`` for the full description.
 
 The reader here understands exactly this layout (for round-trip tests and
 tools); other MCAP layouts are the ingest stage's business.
@@ -25,7 +29,7 @@ from pipeline.logformat.layout import (
     FORMAT_RECORD,
     FORMAT_VERSION,
     MCAP_FORMAT_NAME,
-    MCAP_LIBRARY,
+    MCAP_FORMAT_VERSIONS,
     MCAP_PROFILE,
     RIG_RECORD,
     channel_metadata,
@@ -37,6 +41,7 @@ from pipeline.logformat.layout import (
     checked_values,
     empty_frame,
     json_text,
+    mcap_library,
     number_texts,
     schema_name,
     schema_text,
@@ -51,7 +56,7 @@ __all__ = ["DEFAULT_CHUNK_SIZE", "read_mcap_native", "write_mcap"]
 DEFAULT_CHUNK_SIZE = 1024 * 1024
 
 
-def _compression(name: str):
+def _compression(name: str):  # noqa: D103 - shared with v2
     from mcap.writer import CompressionType
 
     table = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -92,6 +97,8 @@ def write_mcap(
     compression: str = "zstd",
     chunk_size: int = DEFAULT_CHUNK_SIZE,
     decimals: Mapping[str, int] | None = None,
+    version: int = FORMAT_VERSION,
+    samples_per_message: int | None = None,
 ) -> Path:
     """Write ``log`` as a native MCAP file, atomically and deterministically.
 
@@ -104,7 +111,11 @@ def write_mcap(
         chunk_size: uncompressed bytes per chunk.
         decimals: None (default) writes each value as the shortest decimal
             that parses back to the same float64; a map SI unit -> n writes
-            ``%.nf`` instead (e.g. ``COMPACT_DECIMALS``: 1 nm, 1 mPa, ...).
+            ``%.nf`` instead (e.g. ``COMPACT_DECIMALS``: 1 nm, 1 mPa, ...;
+            ``"s"`` applies to v2's time arrays).
+        version: layout version, 2 (default: batched arrays) or 1 (one
+            message per sample).
+        samples_per_message: v2 only: samples per message (default 1000).
 
     Returns:
         The path written.  The same Log (and the same mcap/zstandard versions)
@@ -116,6 +127,10 @@ def write_mcap(
     """
     from mcap.writer import IndexType, Writer
 
+    if version not in MCAP_FORMAT_VERSIONS:
+        raise BadInputError(f"native MCAP version {version!r}: choose one of {MCAP_FORMAT_VERSIONS}")
+    if samples_per_message is not None and version != 2:
+        raise BadInputError("samples_per_message applies to version 2 only")
     columns = checked_columns(log)
     time = checked_time(log)
     values = checked_values(log, columns)
@@ -126,10 +141,20 @@ def write_mcap(
     format_record = {
         "completeness": completeness,
         "format": MCAP_FORMAT_NAME,
-        "format_version": str(FORMAT_VERSION),
+        "format_version": str(version),
         "json_keys": json.dumps(json_keys),
         "warnings": json.dumps(warnings, ensure_ascii=False),
     }
+    if version == 2:
+        from pipeline.logformat.mcap_v2 import DEFAULT_SAMPLES_PER_MESSAGE, write_batched_mcap
+
+        if decimals is not None:  # the v1 decimals checks (and messages) apply
+            for unit in {CHANNELS[c].unit for c in columns} | {"s"}:
+                number_texts(np.zeros(0), unit, decimals)
+        return write_batched_mcap(
+            path, time, values, columns, stamps, [(RIG_RECORD, rig_record), (FORMAT_RECORD, format_record)],
+            decimals=decimals, compression=compression, chunk_size=chunk_size,
+            samples_per_message=samples_per_message or DEFAULT_SAMPLES_PER_MESSAGE)
 
     # Messages in time order, channels in canonical order within one instant.
     present = ~np.isnan(values)
@@ -147,10 +172,10 @@ def write_mcap(
             stream,
             chunk_size=chunk_size,
             compression=_compression(compression),
-            # No message indexes: every chunk holds every channel, so they would
-            # not let a reader skip chunks, and they are stored uncompressed
-            # (16 B per message, half of a zstd file).  Chunk indexes remain.
-            index_types=IndexType.CHUNK | IndexType.METADATA | IndexType.ATTACHMENT,
+            # Message indexes too (16 B per message, uncompressed: a v1 file
+            # grows by ~60 %): @mcap/core's indexed reader refuses chunk
+            # indexes without them.  Version 2 has ~1000x fewer messages.
+            index_types=IndexType.ALL,
             repeat_channels=True,
             repeat_schemas=True,
             use_chunking=True,
@@ -159,7 +184,7 @@ def write_mcap(
             enable_crcs=True,
             enable_data_crcs=True,
         )
-        writer.start(profile=MCAP_PROFILE, library=MCAP_LIBRARY)
+        writer.start(profile=MCAP_PROFILE, library=mcap_library(1))
         writer.add_metadata(RIG_RECORD, rig_record)
         writer.add_metadata(FORMAT_RECORD, format_record)
         schema_ids: dict[str, int] = {}
@@ -181,10 +206,11 @@ def write_mcap(
 
 
 def read_mcap_native(path: str | os.PathLike[str]) -> Log:
-    """Read a file written by :func:`write_mcap` back into a :class:`Log`.
+    """Read a file written by :func:`write_mcap` (layout version 1 or 2) back into a :class:`Log`.
 
     Validates the chunk and data-section CRCs.  Columns come back in
-    ``CHANNELS`` order, times as ``(log_time - start_time_ns) / 1e9``, so they
+    ``CHANNELS`` order.  Times: version 2 stores them in seconds (exact
+    round trip); version 1 as ``(log_time - start_time_ns) / 1e9``, so they
     match the written times to 1 ns.
 
     Raises:
@@ -195,20 +221,20 @@ def read_mcap_native(path: str | os.PathLike[str]) -> Log:
     from mcap.stream_reader import StreamReader
 
     schemas: dict[int, Schema] = {}
-    channels: dict[int, str] = {}
+    channels: dict[int, Any] = {}
     records: dict[str, dict[str, str]] = {}
-    samples: dict[int, tuple[list[int], list[float]]] = {}
+    messages: dict[int, tuple[list[int], list[bytes]]] = {}
     try:
         with open(path, "rb") as stream:
             for record in StreamReader(stream, validate_crcs=True).records:
                 if isinstance(record, Message):
-                    stamps, values = samples[record.channel_id]
+                    stamps, payloads = messages[record.channel_id]
                     stamps.append(record.log_time)
-                    values.append(json.loads(record.data)["value"])
+                    payloads.append(record.data)
                 elif isinstance(record, Channel):
                     # The summary section repeats the channel records.
-                    channels[record.id] = _channel_name(record, schemas)
-                    samples.setdefault(record.id, ([], []))
+                    channels[record.id] = record
+                    messages.setdefault(record.id, ([], []))
                 elif isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Metadata):
@@ -216,19 +242,33 @@ def read_mcap_native(path: str | os.PathLike[str]) -> Log:
     except (McapError, KeyError, ValueError, TypeError) as exc:
         raise BadInputError(f"{path}: not a readable native MCAP ({type(exc).__name__}: {exc})") from exc
 
-    metadata, warnings, completeness = _decode_metadata(records, path)
+    metadata, warnings, completeness, version = _decode_metadata(records, path)
     start_ns = start_time_ns(metadata)
-    columns = [name for name in CHANNELS if name in channels.values()]
-    all_stamps = [np.asarray(s, dtype=np.int64) for s, _ in samples.values()]
-    stamps = np.unique(np.concatenate(all_stamps)) if all_stamps else np.empty(0, np.int64)
-    frame = empty_frame((stamps - start_ns) / 1e9, columns)
-    for channel_id, (chan_stamps, chan_values) in samples.items():
-        rows = np.searchsorted(stamps, np.asarray(chan_stamps, dtype=np.int64))
-        frame.iloc[rows, columns.index(channels[channel_id])] = np.asarray(chan_values, dtype=float)
+    try:
+        names = {cid: _channel_name(record, schemas, version) for cid, record in channels.items()}
+        if version == 1:
+            series = {cid: ((np.asarray(s, dtype=np.int64) - start_ns) / 1e9,
+                            np.array([json.loads(p)["value"] for p in payloads], dtype=float))
+                      for cid, (s, payloads) in messages.items()}
+        else:
+            from pipeline.logformat.mcap_v2 import decode_batches
+
+            series = {cid: decode_batches(payloads, channels[cid].topic) for cid, (_, payloads) in messages.items()}
+    except (KeyError, ValueError, TypeError) as exc:
+        raise BadInputError(f"{path}: not a readable native MCAP ({type(exc).__name__}: {exc})") from exc
+    columns = [name for name in CHANNELS if name in names.values()]
+    pieces = [t for t, _ in series.values()]
+    time = np.unique(np.concatenate(pieces)) if pieces else np.empty(0)
+    frame = empty_frame(time, columns)
+    for cid, (chan_time, chan_values) in series.items():
+        rows = np.searchsorted(time, chan_time)
+        frame.iloc[rows, columns.index(names[cid])] = chan_values
     return Log(frame, metadata, warnings, completeness)
 
 
-def _channel_name(record: Any, schemas: dict[int, Any]) -> str:
+def _channel_name(record: Any, schemas: dict[int, Any], version: int) -> str:
+    from pipeline.logformat.mcap_v2 import batch_schema_name
+
     name = channel_of_topic(record.topic)
     if name not in CHANNELS:
         raise ValueError(f"topic {record.topic!r} is not a canonical channel")
@@ -238,18 +278,19 @@ def _channel_name(record: Any, schemas: dict[int, Any]) -> str:
         record.message_encoding != "json"
         or schema is None
         or schema.encoding != "jsonschema"
-        or schema.name != schema_name(unit)
+        or schema.name != (schema_name(unit) if version == 1 else batch_schema_name(unit))
         or record.metadata.get("unit") != unit
     ):
-        raise ValueError(f"channel {record.topic!r} is not in the native layout (unit {unit})")
+        raise ValueError(f"channel {record.topic!r} is not in the native v{version} layout (unit {unit})")
     return name
 
 
-def _decode_metadata(records: dict[str, dict[str, str]], path: Any) -> tuple[dict[str, Any], list[str], str]:
+def _decode_metadata(records: dict[str, dict[str, str]], path: Any) -> tuple[dict[str, Any], list[str], str, int]:
     fmt = records.get(FORMAT_RECORD, {})
-    if fmt.get("format") != MCAP_FORMAT_NAME or fmt.get("format_version") != str(FORMAT_VERSION):
+    versions = [str(v) for v in MCAP_FORMAT_VERSIONS]
+    if fmt.get("format") != MCAP_FORMAT_NAME or fmt.get("format_version") not in versions:
         raise BadInputError(
-            f"{path}: no {FORMAT_RECORD!r} record with format {MCAP_FORMAT_NAME} v{FORMAT_VERSION}; "
+            f"{path}: no {FORMAT_RECORD!r} record with format {MCAP_FORMAT_NAME} v{'/v'.join(versions)}; "
             "not a native file (use the ingest stage)"
         )
     try:
@@ -261,4 +302,4 @@ def _decode_metadata(records: dict[str, dict[str, str]], path: Any) -> tuple[dic
         }
     except (KeyError, ValueError) as exc:
         raise BadInputError(f"{path}: malformed metadata record ({exc})") from exc
-    return metadata, warnings, fmt.get("completeness", "complete")
+    return metadata, warnings, fmt.get("completeness", "complete"), int(fmt["format_version"])

@@ -1,0 +1,160 @@
+"""Native MCAP layout version 2: batched per-channel arrays (writer and round-trip reader).
+
+One topic per channel (``prefix + "/" + name``) as in version 1, but one
+message carries a run of up to ``samples_per_message`` samples of its
+channel: ``{"t":[t0,t1,...],"value":[v0,v1,...]}`` (JSON; ``t`` in seconds on
+the log's time axis, ``value`` in the channel's SI unit), ``log_time`` =
+``start_time_ns + round(t0 * 1e9)`` of its first sample.  Compared with
+version 1 (one ``{"value":x}`` message per sample, 31 bytes of record header
+each) the same log is about 4x smaller and reads about 10x faster, and the
+message indexes (16 bytes per message, uncompressed) that the indexed
+readers (@mcap/core's ``McapIndexedReader``, Foxglove) need cost ~0.1 %.
+See ``datasets/README.md``.
+
+Written with the official ``mcap`` writer (all indexes, CRCs, summary);
+payload texts come from :mod:`pipeline.logformat.texts` in bulk.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import BadInputError
+from pipeline.log import CHANNELS
+from pipeline.logformat.atomic import atomic_output
+from pipeline.logformat.layout import MCAP_PROFILE, channel_metadata, mcap_library
+from pipeline.logformat.texts import number_list
+
+__all__ = ["DEFAULT_SAMPLES_PER_MESSAGE", "batch_schema_name", "batch_schema_text", "decode_batches",
+           "write_batched_mcap"]
+
+#: Samples per message: 1 s at the rigs' 1 kHz; messages of ~10-20 kB.
+DEFAULT_SAMPLES_PER_MESSAGE = 1000
+
+
+def batch_schema_name(si_unit: str) -> str:
+    """Schema name of a batch in ``si_unit``: ``"pipeline.Samples[Pa]"``."""
+    return f"pipeline.Samples[{si_unit}]"
+
+
+def batch_schema_text(si_unit: str) -> bytes:
+    """JSON Schema (draft 2020-12) of one v2 message; compact, sorted keys (``unit`` is an annotation)."""
+    schema = {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": batch_schema_name(si_unit),
+        "description": f"Consecutive samples of one canonical channel, SI unit {si_unit} (pressures absolute). "
+        "The channel is the topic; t[i] is the time of value[i].",
+        "type": "object",
+        "properties": {
+            "t": {"type": "array", "items": {"type": "number"}, "unit": "s",
+                  "description": "sample times [s] on the log's time axis (t = 0 at start_time_ns)"},
+            "value": {"type": "array", "items": {"type": "number"}, "unit": si_unit,
+                      "description": f"sample values [{si_unit}]"},
+        },
+        "required": ["t", "value"],
+        "additionalProperties": False,
+    }
+    return json.dumps(schema, sort_keys=True, separators=(",", ":")).encode()
+
+
+def _compression(name: str):
+    from mcap.writer import CompressionType
+
+    table = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+    key = (name or "none").lower()
+    if key not in table:
+        raise BadInputError(f"MCAP compression {name!r}: choose zstd, lz4 or none")
+    return table[key]
+
+
+def _plan_messages(present: np.ndarray, stamps: np.ndarray, per_message: int) -> list[tuple[int, int, int, int]]:
+    """(log_time, channel index, first row, end row) of every message, in (time, channel) order.
+
+    Rows are cut into blocks of ``per_message`` rows; a channel with no sample
+    in a block has no message there.  Messages of later blocks start after
+    every sample of earlier ones, so the order is log_time order.
+    """
+    n, m = present.shape
+    plan: list[tuple[int, int, int, int]] = []
+    for a in range(0, n, per_message):
+        b = min(a + per_message, n)
+        block = present[a:b]
+        has = block.any(axis=0)
+        first = np.argmax(block, axis=0)
+        entries = [(int(stamps[a + first[j]]), j, a, b) for j in range(m) if has[j]]
+        plan.extend(sorted(entries))
+    return plan
+
+
+def write_batched_mcap(path: str | os.PathLike[str], time: np.ndarray, values: np.ndarray, names: list[str],
+                       stamps: np.ndarray, records: list[tuple[str, dict[str, str]]], *, prefix: str = "",
+                       decimals: Mapping[str, int] | None = None, compression: str = "zstd",
+                       chunk_size: int = 1 << 20, samples_per_message: int = DEFAULT_SAMPLES_PER_MESSAGE) -> Path:
+    """Write checked columns in the v2 layout, atomically and deterministically.
+
+    Args:
+        time: float64 times [s], strictly increasing; ``stamps`` their log_time [ns].
+        values: (n, m) float64, NaN = absent (not written); columns ``names`` (canonical, table order).
+        records: metadata records (name, flat string map) written first, in order.
+        prefix: topic prefix (``""``: ``/position``; ``"/derived"``: ``/derived/position``).
+        decimals: None (exact shortest texts) or SI unit -> fixed decimals (``"s"`` for ``t``).
+    """
+    from mcap.writer import IndexType, Writer
+
+    if not isinstance(samples_per_message, int) or samples_per_message < 1:
+        raise BadInputError(f"samples_per_message must be an int >= 1, got {samples_per_message!r}")
+    present = ~np.isnan(values)
+    digits = (lambda unit: None) if decimals is None else decimals.get
+    all_rows = present.all(axis=0)
+    shared_t = number_list(time, digits("s"))
+    plan = _plan_messages(present, stamps, samples_per_message)
+    with atomic_output(path) as stream:
+        writer = Writer(stream, chunk_size=chunk_size, compression=_compression(compression),
+                        index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True, use_chunking=True,
+                        use_statistics=True, use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True)
+        writer.start(profile=MCAP_PROFILE, library=mcap_library(2))
+        for name, record in records:
+            writer.add_metadata(name, record)
+        schema_ids: dict[str, int] = {}
+        texts: list[tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], np.ndarray]] = []
+        for expected_id, name in enumerate(names, start=1):
+            unit = CHANNELS[name].unit
+            if unit not in schema_ids:
+                schema_ids[unit] = writer.register_schema(batch_schema_name(unit), "jsonschema",
+                                                          batch_schema_text(unit))
+            channel_id = writer.register_channel(f"{prefix}/{name}", "json", schema_ids[unit],
+                                                 channel_metadata(CHANNELS[name]))
+            assert channel_id == expected_id  # mcap numbers channels 1, 2, ...
+            rows = np.flatnonzero(present[:, expected_id - 1])
+            t_texts = shared_t if all_rows[expected_id - 1] else number_list(time[rows], digits("s"))
+            texts.append((t_texts, number_list(values[rows, expected_id - 1], digits(unit)), rows))
+        sequence = [0] * len(names)
+        for stamp, j, a, b in plan:
+            (tbuf, tstart), (vbuf, vstart), rows = texts[j]
+            lo, hi = np.searchsorted(rows, [a, b])  # this block's samples of channel j
+            payload = b"".join((b'{"t":[', tbuf[tstart[lo]:tstart[hi] - 1].tobytes(), b'],"value":[',
+                                vbuf[vstart[lo]:vstart[hi] - 1].tobytes(), b"]}"))
+            writer.add_message(j + 1, stamp, payload, stamp, sequence[j])
+            sequence[j] = (sequence[j] + 1) % 2**32
+        writer.finish()
+    return Path(path)
+
+
+def decode_batches(payloads: list[bytes], where: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] and values of one channel's v2 messages (in file order), exact (``float()`` parsing)."""
+    times: list[float] = []
+    values: list[float] = []
+    for payload in payloads:
+        obj = json.loads(payload, parse_int=float)  # "-0" (shortest text of -0.0) keeps its sign
+        t, v = obj["t"], obj["value"]
+        if not (isinstance(t, list) and isinstance(v, list) and len(t) == len(v)):
+            raise ValueError(f"{where}: a message's t and value arrays differ in length or are not arrays")
+        times.extend(t)
+        values.extend(v)
+    return np.asarray(times, dtype=float), np.asarray(values, dtype=float)
