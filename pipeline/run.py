@@ -30,13 +30,8 @@
 Exit status (``RunResult.status``): 0 every evaluated criterion passed, 1 one
 failed; bad input raises a :class:`pipeline.errors.PipelineError` (exit 2).
 
-The derived MCAP is written by :func:`write_derived_mcap`, a vectorised writer
-of the native layout (one ``{"value":x}`` message per sample, a JSON schema per
-SI unit, chunk indexes, statistics, CRCs) with the topics under a prefix and
-values in the layout's fixed-decimal form (``COMPACT_DECIMALS``: 1 mPa, 1 nm,
-...).  ``pipeline.logformat.write_mcap`` builds each message in Python (about
-4 us per message, 25 s for the ~6 M messages of a 10-minute log); this writer
-packs the records in a numba kernel (~0.1 us per message).
+The derived MCAP is written by :func:`pipeline.logformat.derived.write_derived_mcap`
+(native v2 layout under ``/derived``, message indexes, zstd).
 """
 
 from __future__ import annotations
@@ -45,16 +40,13 @@ import math
 import os
 import secrets
 import shutil
-import struct
 import time as _time
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-from numba import njit
 
 from pipeline import __version__
 from pipeline.criteria import evaluate, exit_status, load_criteria
@@ -74,12 +66,8 @@ SUMMARY_NAME = "summary.json"
 PARQUET_NAME = "derived.parquet"
 MCAP_NAME = "derived.mcap"
 REPORT_NAME = "report.html"
-#: Topic prefix of the derived MCAP.
-DERIVED_PREFIX = "/derived"
 #: Channel groups written to the derived MCAP.
 DERIVED_GROUPS = ("condition", "observer", "replay")
-#: zstd level of the derived MCAP chunks.
-ZSTD_LEVEL = 1
 
 
 @dataclass
@@ -320,255 +308,6 @@ def validate_summary(summary: dict[str, Any]) -> None:
         fail("<root>", f"not strict JSON ({exc})")
 
 
-# ------------------------------------------------------------------------------------------- derived MCAP
-
-@njit(cache=True, nogil=True)
-def _put_u(buf, pos, value, nbytes):
-    for i in range(nbytes):
-        buf[pos + i] = (value >> (8 * i)) & 0xFF
-    return pos + nbytes
-
-
-@njit(cache=True, nogil=True)
-def _fill_records(q, present, decimals, stamps, seq, counts, row, col, buf, limit):
-    """Message records from (row, col) on into ``buf`` until ``limit`` bytes; returns the new state.
-
-    Message record: opcode 0x05, u64 length, u16 channel id (col + 1), u32
-    sequence, u64 log_time, u64 publish_time, payload ``{"value":<fixed decimals>}``.
-    """
-    n, m = q.shape
-    pos = 0
-    first = -1
-    last = -1
-    digits = np.empty(24, dtype=np.uint8)
-    prefix = np.array([123, 34, 118, 97, 108, 117, 101, 34, 58], dtype=np.uint8)  # {"value":
-    count = 0
-    while row < n and pos < limit:
-        if present[row, col]:
-            v = q[row, col]
-            d = decimals[col]
-            neg = v < 0
-            a = -v if neg else v
-            scale = 1
-            for _ in range(d):
-                scale *= 10
-            ip = a // scale
-            fp = a - ip * scale
-            nd = 0
-            # fraction digits, then the point, then the integer digits (reversed)
-            for _ in range(d):
-                digits[nd] = 48 + fp % 10
-                fp //= 10
-                nd += 1
-            if d > 0:
-                digits[nd] = 46
-                nd += 1
-            if ip == 0:
-                digits[nd] = 48
-                nd += 1
-            while ip > 0:
-                digits[nd] = 48 + ip % 10
-                ip //= 10
-                nd += 1
-            if neg and a != 0:
-                digits[nd] = 45
-                nd += 1
-            payload = 9 + nd + 1
-            buf[pos] = 5
-            pos = _put_u(buf, pos + 1, 22 + payload, 8)
-            pos = _put_u(buf, pos, col + 1, 2)
-            pos = _put_u(buf, pos, seq[col] & 0xFFFFFFFF, 4)
-            pos = _put_u(buf, pos, stamps[row], 8)
-            pos = _put_u(buf, pos, stamps[row], 8)
-            for i in range(9):
-                buf[pos + i] = prefix[i]
-            pos += 9
-            for i in range(nd):
-                buf[pos + i] = digits[nd - 1 - i]
-            pos += nd
-            buf[pos] = 125
-            pos += 1
-            seq[col] += 1
-            counts[col] += 1
-            count += 1
-            if first < 0:
-                first = stamps[row]
-            last = stamps[row]
-        col += 1
-        if col == m:
-            col = 0
-            row += 1
-    return row, col, pos, first, last, count
-
-
-def write_derived_mcap(columns: dict[str, np.ndarray], time: np.ndarray, path: str | os.PathLike,
-                       metadata: dict[str, Any], *, prefix: str = DERIVED_PREFIX,
-                       chunk_size: int = 1 << 20, format_name: str = "pipeline-derived-mcap",
-                       warnings: list[str] | None = None, completeness: str | None = None) -> Path:
-    """Write canonical channels as an MCAP with topics ``prefix + "/" + channel`` (module docstring).
-
-    ``columns`` maps canonical channel names (``CHANNELS``) to arrays on
-    ``time`` [s]; NaN samples are not written.  Values with COMPACT_DECIMALS
-    fixed decimals per SI unit.  Metadata records: ``rig`` (the flat
-    string map of ``metadata``, JSON for non-strings) and ``pipeline.logformat``
-    (``format`` = ``format_name``, ``format_version`` 1, ``json_keys``,
-    ``topic_prefix``, ``decimals``, and ``warnings`` / ``completeness`` when
-    given).  Chunks of ``chunk_size`` uncompressed bytes, zstd level
-    :data:`ZSTD_LEVEL`, no message indexes (as the native writer).
-    With ``prefix=""`` and ``format_name="pipeline-native-mcap"`` the file
-    is the native layout of ``datasets/README.md`` written with
-    ``decimals=COMPACT_DECIMALS`` (what ``read_mcap_native`` reads; the
-    benchmark writes its 10-minute input log this way), except that a value
-    exactly halfway between two decimals may round the other way than
-    ``"%.nf"`` and -0.000 is written 0.000.  Written atomically.
-    """
-    import json
-
-    import zstandard
-    from mcap.data_stream import RecordBuilder
-    from mcap.opcode import Opcode
-    from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex, Schema,
-                              Statistics, SummaryOffset)
-
-    from pipeline.logformat import COMPACT_DECIMALS, atomic_output
-    from pipeline.logformat.layout import MCAP_LIBRARY, channel_metadata, schema_name, schema_text
-
-    names = [c for c in CHANNELS if c in columns]
-    unknown = sorted(set(columns) - set(names))
-    if unknown:
-        raise BadInputError(f"write_derived_mcap: non-canonical channels {unknown}")
-    t = np.asarray(time, dtype=float)
-    n, m = t.size, len(names)
-    stamps = np.rint(t * 1e9).astype(np.int64) + np.int64(int(metadata.get("start_time_ns", 0) or 0))
-    if n > 1 and not np.all(np.diff(stamps) > 0):
-        raise BadInputError("write_derived_mcap: time must increase by at least 1 ns per sample")
-    decimals = np.array([COMPACT_DECIMALS[CHANNELS[c].unit] for c in names], dtype=np.int64)
-    values = np.column_stack([np.asarray(columns[c], dtype=float) for c in names]) if m else np.zeros((n, 0))
-    present = np.isfinite(values)
-    scaled = np.where(present, values, 0.0) * (10.0 ** decimals)[None, :]
-    if np.any(np.abs(scaled) >= 9.0e15):
-        raise BadInputError("write_derived_mcap: a value is too large for its fixed-decimal format")
-    q = np.ascontiguousarray(np.rint(scaled).astype(np.int64))
-    present = np.ascontiguousarray(present)
-
-    record, json_keys = {}, []
-    for key in sorted(metadata):
-        value = metadata[key]
-        if isinstance(value, str):
-            record[key] = value
-        else:
-            record[key] = json.dumps(_clean(value), sort_keys=True, ensure_ascii=False)
-            json_keys.append(key)
-    fmt = {"format": format_name, "format_version": "1", "json_keys": json.dumps(json_keys),
-           "topic_prefix": prefix, "decimals": json.dumps(COMPACT_DECIMALS, sort_keys=True)}
-    if warnings is not None:
-        fmt["warnings"] = json.dumps(list(warnings), ensure_ascii=False)
-    if completeness is not None:
-        fmt["completeness"] = completeness
-
-    schemas: dict[str, Schema] = {}
-    channels: list[Channel] = []
-    for j, name in enumerate(names, start=1):
-        unit = CHANNELS[name].unit
-        if unit not in schemas:
-            schemas[unit] = Schema(id=len(schemas) + 1, name=schema_name(unit), encoding="jsonschema",
-                                   data=schema_text(unit))
-        channels.append(Channel(id=j, topic=f"{prefix}/{name}", message_encoding="json",
-                                schema_id=schemas[unit].id, metadata=channel_metadata(CHANNELS[name])))
-
-    magic = b"\x89MCAP0\r\n"
-    with atomic_output(path) as stream:
-        crc = 0
-        offset = 0
-
-        def emit(data: bytes) -> None:
-            nonlocal crc, offset
-            stream.write(data)
-            crc = zlib.crc32(data, crc)
-            offset += len(data)
-
-        rb = RecordBuilder()
-        Header(profile="", library=MCAP_LIBRARY).write(rb)
-        emit(magic + rb.end())
-        metadata_indexes = []
-        for name, data in (("rig", record), ("pipeline.logformat", fmt)):
-            Metadata(name=name, metadata=data).write(rb)
-            blob = rb.end()
-            metadata_indexes.append(MetadataIndex(offset=offset, length=len(blob), name=name))
-            emit(blob)
-        head = RecordBuilder()
-        for s in schemas.values():
-            s.write(head)
-        for c in channels:
-            c.write(head)
-        head_bytes = head.end()
-        buf = np.empty(chunk_size + 256, dtype=np.uint8)
-        seq = np.zeros(m, dtype=np.int64)
-        counts = np.zeros(m, dtype=np.int64)
-        row = col = 0
-        chunk_indexes = []
-        total = 0
-        t_first, t_last = None, None
-        # level 1: twice as fast as the mcap default (3) and no larger on these payloads (measured)
-        compressor = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
-        first_chunk = True  # schemas and channels go at the start of the first chunk (as the mcap writer does)
-        while row < n and m > 0:
-            limit = max(chunk_size - (len(head_bytes) if first_chunk else 0), 1)
-            row, col, pos, first, last, count = _fill_records(q, present, decimals, stamps, seq, counts, row, col,
-                                                              buf, limit)
-            if count == 0:
-                break  # only absent samples left
-            chunk_data = (head_bytes if first_chunk else b"") + buf[:pos].tobytes()
-            first_chunk = False
-            total += count
-            t_first = first if t_first is None else t_first
-            t_last = last
-            compressed = compressor.compress(chunk_data)
-            Chunk(compression="zstd", data=compressed, message_start_time=int(first), message_end_time=int(last),
-                  uncompressed_crc=zlib.crc32(chunk_data), uncompressed_size=len(chunk_data)).write(rb)
-            blob = rb.end()
-            chunk_indexes.append(ChunkIndex(message_start_time=int(first), message_end_time=int(last),
-                                            chunk_start_offset=offset, chunk_length=len(blob),
-                                            message_index_offsets={}, message_index_length=0, compression="zstd",
-                                            compressed_size=len(compressed), uncompressed_size=len(chunk_data)))
-            emit(blob)
-        DataEnd(data_section_crc=crc).write(rb)
-        emit(rb.end())
-        summary_start = offset
-        sb = RecordBuilder()
-        offsets = []
-
-        def group(opcode, records):
-            start = sb.count
-            for r in records:
-                r.write(sb)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
-                                         group_length=sb.count - start))
-
-        group(Opcode.SCHEMA, schemas.values())
-        group(Opcode.CHANNEL, channels)
-        group(Opcode.STATISTICS, [Statistics(
-            attachment_count=0, channel_count=m,
-            channel_message_counts={j + 1: int(counts[j]) for j in range(m)},
-            chunk_count=len(chunk_indexes), message_count=int(total),
-            message_end_time=int(t_last or 0), message_start_time=int(t_first or 0),
-            metadata_count=len(metadata_indexes), schema_count=len(schemas))])
-        group(Opcode.CHUNK_INDEX, chunk_indexes)
-        group(Opcode.METADATA_INDEX, metadata_indexes)
-        summary_offset_start = summary_start + sb.count
-        for o in offsets:
-            o.write(sb)
-        summary = sb.end()
-        summary_crc = zlib.crc32(summary)
-        summary_crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start),
-                                 summary_crc)
-        stream.write(summary)
-        Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
-               summary_crc=summary_crc).write(rb)
-        stream.write(rb.end() + magic)
-    return Path(path)
-
-
 # ------------------------------------------------------------------------------------------- parquet
 
 def write_derived_parquet(frame: pd.DataFrame, path: str | os.PathLike, metadata: dict[str, str]) -> Path:
@@ -778,6 +517,8 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
                 start = _time.perf_counter()
                 mcap_cols = {c: frame[c].to_numpy(dtype=float) for c in frame.columns
                              if c.split("/", 1)[0] in DERIVED_GROUPS}
+                from pipeline.logformat.derived import write_derived_mcap
+
                 write_derived_mcap(mcap_cols, cond.time, tmp / MCAP_NAME,
                                    {**tag, "rig": rig.name, "source_file": src.name})
                 timings["write_mcap"] = _time.perf_counter() - start
@@ -807,4 +548,4 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
 
 
 __all__ = ["RunResult", "SCHEMA_VERSION", "run_log", "read_input", "condition_log", "validate_summary",
-           "write_derived_mcap", "write_derived_parquet"]
+           "write_derived_parquet"]

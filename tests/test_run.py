@@ -12,7 +12,8 @@ import pytest
 
 from pipeline.criteria import exit_status
 from pipeline.errors import EXIT_BAD_INPUT, PipelineError
-from pipeline.logformat import COMPACT_DECIMALS, file_sha256
+from pipeline.logformat import file_sha256
+from pipeline.logformat.derived import DERIVED_DECIMALS
 from pipeline.log import CHANNELS
 from pipeline.run import MCAP_NAME, PARQUET_NAME, SUMMARY_NAME, run_log, validate_summary
 
@@ -132,15 +133,17 @@ def test_derived_mcap_is_valid_and_matches_the_parquet(runs):
         summary = reader.get_summary()
         topics = {c.topic for c in summary.channels.values()}
         values: dict[str, list[float]] = {}
-        for schema, channel, message in reader.iter_messages():
-            values.setdefault(channel.topic, []).append(json.loads(message.data)["value"])
+        n_messages = 0
+        for schema, channel, message in reader.iter_messages():  # native v2: batches of samples
+            values.setdefault(channel.topic, []).extend(json.loads(message.data)["value"])
+            n_messages += 1
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
     assert topics == {f"/derived/{c}" for c in df.columns if c.split("/")[0] in ("condition", "observer", "replay")}
     assert meta["pipeline.logformat"]["topic_prefix"] == "/derived"
-    assert summary.statistics.message_count == sum(len(v) for v in values.values())
+    assert summary.statistics.message_count == n_messages
     for topic, v in values.items():
         name = topic[len("/derived/"):]
-        step = 10.0 ** -COMPACT_DECIMALS[CHANNELS[name].unit]
+        step = 10.0 ** -DERIVED_DECIMALS[CHANNELS[name].unit]
         assert np.max(np.abs(np.array(v) - df[name].to_numpy())) <= 0.5 * step * (1 + 1e-6) + 1e-9 * np.max(
             np.abs(v))
 

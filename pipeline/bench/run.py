@@ -4,7 +4,7 @@ The log: the catalogue's ``pneu_sine_2hz_sensors`` experiment (Ch. III, 2 Hz
 sine, pressure sensors) simulated by the emulator with its duration
 overridden to ``600 * scale`` s (``dataclasses.replace`` of the frozen
 :class:`~pipeline.emulate.experiment.Experiment`), written as a native MCAP
-(compact decimals, by :func:`pipeline.run.write_derived_mcap` with no topic
+(the datasets' decimals, native v2, by :func:`pipeline.logformat.derived.write_derived_mcap` with no topic
 prefix: the emulator's ``write_mcap`` needs ~4 us per message, 100 s for
 this file).  The file is cached in ``workdir`` under a name carrying the
 duration and the software version, so repeated benchmarks skip the ~2 min of
@@ -44,7 +44,7 @@ EXPERIMENT = "pneu_sine_2hz_sensors"
 def benchmark_log(workdir: str | os.PathLike, scale: float = 1.0) -> tuple[Path, float]:
     """(path of the cached benchmark log, seconds spent creating it now; 0 if it was cached)."""
     from pipeline.emulate.catalogue import find, simulate
-    from pipeline.run import write_derived_mcap
+    from pipeline.logformat.derived import write_derived_mcap
 
     duration = round(FULL_DURATION * float(scale), 3)
     folder = Path(workdir)

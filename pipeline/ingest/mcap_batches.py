@@ -120,6 +120,26 @@ def split_batches(buf, pay_off, pay_len, head, mid):
     return good, t_data[:tp], t_off[: tn + 1], v_data[:vp], v_off[: vn + 1], counts
 
 
+#: Parsed time arrays of recent chunks, keyed by their text: every channel of a
+#: block carries the same ``t`` array, so it is parsed once per chunk, not once per topic.
+_TIME_CACHE: dict[tuple[int, int], tuple[bytes, np.ndarray]] = {}
+_TIME_CACHE_SIZE = 8
+
+
+def _cached_times(data: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    text = data.tobytes()
+    key = (len(text), hash(text))
+    hit = _TIME_CACHE.get(key)
+    if hit is not None and hit[0] == text and hit[1].size == offsets.size - 1:
+        return hit[1]
+    times = _cast_numbers(data, offsets)
+    times.flags.writeable = False  # shared between topics
+    if len(_TIME_CACHE) >= _TIME_CACHE_SIZE:
+        _TIME_CACHE.pop(next(iter(_TIME_CACHE)))
+    _TIME_CACHE[key] = (text, times)
+    return times
+
+
 class NativeBatchDecoder(TopicDecoder):
     """Decoder of one native v2 topic (see the module docstring)."""
 
@@ -140,7 +160,7 @@ class NativeBatchDecoder(TopicDecoder):
         stamp_ok = batch.log_time >= 0
         good_rows = np.flatnonzero(good)
         try:
-            t = _cast_numbers(t_data, t_off)
+            t = _cached_times(t_data, t_off)
             v = _cast_numbers(v_data, v_off)
         except ValueError:  # pyarrow.ArrowInvalid: a text the character scan let through ("1e", "--1")
             good[:] = False
@@ -169,15 +189,22 @@ class NativeBatchDecoder(TopicDecoder):
         with np.errstate(invalid="ignore"):
             offsets_ns = np.rint(t * 1e9)
         keep = np.isfinite(offsets_ns) & (np.abs(offsets_ns) < 9.2e18)
-        offsets_ns = np.where(keep, offsets_ns, 0.0).astype(np.int64)
+        whole = bool(keep.all())
+        offsets_ns = (offsets_ns if whole else np.where(keep, offsets_ns, 0.0)).astype(np.int64)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         nonempty = counts > 0
         base = np.zeros(counts.size, np.int64)
         base[nonempty] = stamps[nonempty] - offsets_ns[starts[nonempty]]
-        ns = offsets_ns + np.repeat(base, counts)
-        keep &= np.repeat(stamps >= 0, counts)
-        self._ns.append(ns[keep])
-        self._values.append(v[keep])
+        if np.all(base == base[0]):  # one offset (start_time_ns) for the whole chunk: the usual case
+            offsets_ns += base[0]
+            ns = offsets_ns
+        else:
+            ns = offsets_ns + np.repeat(base, counts)
+        if not (whole and np.all(stamps >= 0)):
+            keep &= np.repeat(stamps >= 0, counts)
+            ns, v = ns[keep], v[keep]
+        self._ns.append(ns)
+        self._values.append(v)
 
     def finish(self, origin_hint_ns: int) -> list[SourceOut]:
         self._check_counts(origin_hint_ns)

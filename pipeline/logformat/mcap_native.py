@@ -99,6 +99,7 @@ def write_mcap(
     decimals: Mapping[str, int] | None = None,
     version: int = FORMAT_VERSION,
     samples_per_message: int | None = None,
+    compression_level: int | None = None,
 ) -> Path:
     """Write ``log`` as a native MCAP file, atomically and deterministically.
 
@@ -116,6 +117,8 @@ def write_mcap(
         version: layout version, 2 (default: batched arrays) or 1 (one
             message per sample).
         samples_per_message: v2 only: samples per message (default 1000).
+        compression_level: v2 only: zstd level (default 19; v1 uses the
+            mcap writer's fixed default, 3).
 
     Returns:
         The path written.  The same Log (and the same mcap/zstandard versions)
@@ -129,8 +132,8 @@ def write_mcap(
 
     if version not in MCAP_FORMAT_VERSIONS:
         raise BadInputError(f"native MCAP version {version!r}: choose one of {MCAP_FORMAT_VERSIONS}")
-    if samples_per_message is not None and version != 2:
-        raise BadInputError("samples_per_message applies to version 2 only")
+    if (samples_per_message is not None or compression_level is not None) and version != 2:
+        raise BadInputError("samples_per_message and compression_level apply to version 2 only")
     columns = checked_columns(log)
     time = checked_time(log)
     values = checked_values(log, columns)
@@ -146,15 +149,16 @@ def write_mcap(
         "warnings": json.dumps(warnings, ensure_ascii=False),
     }
     if version == 2:
-        from pipeline.logformat.mcap_v2 import DEFAULT_SAMPLES_PER_MESSAGE, write_batched_mcap
+        from pipeline.logformat.mcap_v2 import DEFAULT_SAMPLES_PER_MESSAGE, NATIVE_ZSTD_LEVEL, write_batched_mcap
 
         if decimals is not None:  # the v1 decimals checks (and messages) apply
             for unit in {CHANNELS[c].unit for c in columns} | {"s"}:
                 number_texts(np.zeros(0), unit, decimals)
         return write_batched_mcap(
             path, time, values, columns, stamps, [(RIG_RECORD, rig_record), (FORMAT_RECORD, format_record)],
-            decimals=decimals, compression=compression, chunk_size=chunk_size,
-            samples_per_message=samples_per_message or DEFAULT_SAMPLES_PER_MESSAGE)
+            decimals=decimals, compression=(compression or "none").lower(), chunk_size=chunk_size,
+            level=NATIVE_ZSTD_LEVEL if compression_level is None else compression_level,
+            samples_per_message=DEFAULT_SAMPLES_PER_MESSAGE if samples_per_message is None else samples_per_message)
 
     # Messages in time order, channels in canonical order within one instant.
     present = ~np.isnan(values)

@@ -31,11 +31,15 @@ from pipeline.logformat.atomic import atomic_output
 from pipeline.logformat.layout import MCAP_PROFILE, channel_metadata, mcap_library
 from pipeline.logformat.texts import number_list
 
-__all__ = ["DEFAULT_SAMPLES_PER_MESSAGE", "batch_schema_name", "batch_schema_text", "decode_batches",
+__all__ = ["DEFAULT_SAMPLES_PER_MESSAGE", "NATIVE_ZSTD_LEVEL", "batch_schema_name", "batch_schema_text", "decode_batches",
            "write_batched_mcap"]
 
 #: Samples per message: 1 s at the rigs' 1 kHz; messages of ~10-20 kB.
 DEFAULT_SAMPLES_PER_MESSAGE = 1000
+#: zstd level of native v2 logs (written once, read often): 19 gives chunks
+#: ~30 % smaller than the default 3 at ~1.3 MB/s of payload (measured, see
+#: docs/LOGFORMAT.md); ``write_mcap(..., compression_level=3)`` for speed.
+NATIVE_ZSTD_LEVEL = 19
 
 
 def batch_schema_name(si_unit: str) -> str:
@@ -63,16 +67,6 @@ def batch_schema_text(si_unit: str) -> bytes:
     return json.dumps(schema, sort_keys=True, separators=(",", ":")).encode()
 
 
-def _compression(name: str):
-    from mcap.writer import CompressionType
-
-    table = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-    key = (name or "none").lower()
-    if key not in table:
-        raise BadInputError(f"MCAP compression {name!r}: choose zstd, lz4 or none")
-    return table[key]
-
-
 def _plan_messages(present: np.ndarray, stamps: np.ndarray, per_message: int) -> list[tuple[int, int, int, int]]:
     """(log_time, channel index, first row, end row) of every message, in (time, channel) order.
 
@@ -95,7 +89,8 @@ def _plan_messages(present: np.ndarray, stamps: np.ndarray, per_message: int) ->
 def write_batched_mcap(path: str | os.PathLike[str], time: np.ndarray, values: np.ndarray, names: list[str],
                        stamps: np.ndarray, records: list[tuple[str, dict[str, str]]], *, prefix: str = "",
                        decimals: Mapping[str, int] | None = None, compression: str = "zstd",
-                       chunk_size: int = 1 << 20, samples_per_message: int = DEFAULT_SAMPLES_PER_MESSAGE) -> Path:
+                       level: int = NATIVE_ZSTD_LEVEL, chunk_size: int = 1 << 20,
+                       samples_per_message: int = DEFAULT_SAMPLES_PER_MESSAGE) -> Path:
     """Write checked columns in the v2 layout, atomically and deterministically.
 
     Args:
@@ -104,45 +99,46 @@ def write_batched_mcap(path: str | os.PathLike[str], time: np.ndarray, values: n
         records: metadata records (name, flat string map) written first, in order.
         prefix: topic prefix (``""``: ``/position``; ``"/derived"``: ``/derived/position``).
         decimals: None (exact shortest texts) or SI unit -> fixed decimals (``"s"`` for ``t``).
+        level: zstd level of the chunks.
     """
-    from mcap.writer import IndexType, Writer
+    from pipeline.logformat.mcap_records import McapChannel, McapSchema, write_chunked_mcap
 
     if not isinstance(samples_per_message, int) or samples_per_message < 1:
         raise BadInputError(f"samples_per_message must be an int >= 1, got {samples_per_message!r}")
+    if not isinstance(level, int) or not 1 <= level <= 22:
+        raise BadInputError(f"zstd level must be an int 1..22, got {level!r}")
     present = ~np.isnan(values)
     digits = (lambda unit: None) if decimals is None else decimals.get
     all_rows = present.all(axis=0)
     shared_t = number_list(time, digits("s"))
-    plan = _plan_messages(present, stamps, samples_per_message)
-    with atomic_output(path) as stream:
-        writer = Writer(stream, chunk_size=chunk_size, compression=_compression(compression),
-                        index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True, use_chunking=True,
-                        use_statistics=True, use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True)
-        writer.start(profile=MCAP_PROFILE, library=mcap_library(2))
-        for name, record in records:
-            writer.add_metadata(name, record)
-        schema_ids: dict[str, int] = {}
-        texts: list[tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], np.ndarray]] = []
-        for expected_id, name in enumerate(names, start=1):
-            unit = CHANNELS[name].unit
-            if unit not in schema_ids:
-                schema_ids[unit] = writer.register_schema(batch_schema_name(unit), "jsonschema",
-                                                          batch_schema_text(unit))
-            channel_id = writer.register_channel(f"{prefix}/{name}", "json", schema_ids[unit],
-                                                 channel_metadata(CHANNELS[name]))
-            assert channel_id == expected_id  # mcap numbers channels 1, 2, ...
-            rows = np.flatnonzero(present[:, expected_id - 1])
-            t_texts = shared_t if all_rows[expected_id - 1] else number_list(time[rows], digits("s"))
-            texts.append((t_texts, number_list(values[rows, expected_id - 1], digits(unit)), rows))
+    schemas: dict[str, McapSchema] = {}
+    channels: list[McapChannel] = []
+    texts = []
+    for j, name in enumerate(names):
+        unit = CHANNELS[name].unit
+        if unit not in schemas:
+            schemas[unit] = McapSchema(len(schemas) + 1, batch_schema_name(unit), "jsonschema",
+                                       batch_schema_text(unit))
+        channels.append(McapChannel(j + 1, f"{prefix}/{name}", "json", schemas[unit].id,
+                                    channel_metadata(CHANNELS[name])))
+        rows = np.flatnonzero(present[:, j])
+        t_texts = shared_t if all_rows[j] else number_list(time[rows], digits("s"))
+        texts.append((t_texts, number_list(values[rows, j], digits(unit)), rows))
+
+    def messages():
         sequence = [0] * len(names)
-        for stamp, j, a, b in plan:
+        for stamp, j, a, b in _plan_messages(present, stamps, samples_per_message):
             (tbuf, tstart), (vbuf, vstart), rows = texts[j]
             lo, hi = np.searchsorted(rows, [a, b])  # this block's samples of channel j
             payload = b"".join((b'{"t":[', tbuf[tstart[lo]:tstart[hi] - 1].tobytes(), b'],"value":[',
                                 vbuf[vstart[lo]:vstart[hi] - 1].tobytes(), b"]}"))
-            writer.add_message(j + 1, stamp, payload, stamp, sequence[j])
+            yield j + 1, stamp, sequence[j], payload
             sequence[j] = (sequence[j] + 1) % 2**32
-        writer.finish()
+
+    with atomic_output(path) as stream:
+        write_chunked_mcap(stream, library=mcap_library(2), profile=MCAP_PROFILE, metadata=records,
+                           schemas=list(schemas.values()), channels=channels, messages=messages(),
+                           compression=compression, level=level, chunk_size=chunk_size)
     return Path(path)
 
 

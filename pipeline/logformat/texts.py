@@ -25,69 +25,14 @@ __all__ = ["number_list"]
 _EXACT_INT = float(2**53)
 
 
-def _fixed_kernel():
-    # numba is imported (and the cached kernel loaded) only by writers that format fixed decimals
-    from numba import njit
-
-    @njit(cache=True, nogil=True)
-    def fixed(q, d):  # pragma: no cover - compiled
-        n = q.size
-        # a bound: sign + 19 digits + point + comma
-        buf = np.empty(n * (d + 22) + 1, dtype=np.uint8)
-        starts = np.empty(n + 1, dtype=np.int64)
-        digits = np.empty(40, dtype=np.uint8)
-        pos = 0
-        scale = 1
-        for _ in range(d):
-            scale *= 10
-        for k in range(n):
-            starts[k] = pos
-            v = q[k]
-            neg = v < 0
-            a = -v if neg else v
-            ip = a // scale
-            fp = a - ip * scale
-            nd = 0
-            for _ in range(d):  # fraction digits, the point, the integer digits (reversed)
-                digits[nd] = 48 + fp % 10
-                fp //= 10
-                nd += 1
-            if d > 0:
-                digits[nd] = 46
-                nd += 1
-            if ip == 0:
-                digits[nd] = 48
-                nd += 1
-            while ip > 0:
-                digits[nd] = 48 + ip % 10
-                ip //= 10
-                nd += 1
-            if neg and a != 0:
-                digits[nd] = 45
-                nd += 1
-            for i in range(nd):
-                buf[pos + i] = digits[nd - 1 - i]
-            pos += nd
-            buf[pos] = 44  # ','
-            pos += 1
-        starts[n] = pos
-        return buf[:pos], starts
-
-    return fixed
-
-
-_FIXED = None
-
-
 def _fixed_texts(values: np.ndarray, decimals: int) -> tuple[np.ndarray, np.ndarray]:
-    global _FIXED
     scaled = values * 10.0**decimals
     if values.size and not np.all(np.abs(scaled) < _EXACT_INT):
         texts = [f"%.{decimals}f" % v for v in values.tolist()]
         return _join(texts)
-    if _FIXED is None:
-        _FIXED = _fixed_kernel()
-    return _FIXED(np.rint(scaled).astype(np.int64), decimals)
+    from pipeline.logformat.text_kernels import fixed_decimal_texts  # numba: loaded by writers only
+
+    return fixed_decimal_texts(np.rint(scaled).astype(np.int64), decimals)
 
 
 def _exact_texts(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -48,8 +48,27 @@ def test_failing_mcap_write_leaves_nothing(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Writer, "add_message", add_message)
     with pytest.raises(Boom):
-        write_mcap(make_log(), tmp_path / "run.mcap", chunk_size=512)  # small chunks: bytes hit the temp file
+        write_mcap(make_log(), tmp_path / "run.mcap", chunk_size=512, version=1)  # small chunks: bytes hit the temp file
     assert calls["n"] == 100
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_failing_v2_write_leaves_nothing(tmp_path, monkeypatch):
+    from mcap.records import Message
+
+    calls = {"n": 0}
+    original = Message.write
+
+    def write(self, builder):
+        calls["n"] += 1
+        if calls["n"] == 30:  # mid-file: several chunks already in the temporary file
+            raise Boom("disk full")
+        return original(self, builder)
+
+    monkeypatch.setattr(Message, "write", write)
+    with pytest.raises(Boom):
+        write_mcap(make_log(), tmp_path / "run.mcap", chunk_size=512, samples_per_message=10)
+    assert calls["n"] == 30
     assert list(tmp_path.iterdir()) == []
 
 
@@ -64,7 +83,7 @@ def test_failing_mcap_write_keeps_existing_file(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Writer, "finish", finish)
     with pytest.raises(Boom):
-        write_mcap(make_log(n=50, seed=3), target)
+        write_mcap(make_log(n=50, seed=3), target, version=1)
     assert target.read_bytes() == before and leftovers(tmp_path) == []
 
 

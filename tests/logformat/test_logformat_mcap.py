@@ -1,4 +1,6 @@
-"""Native MCAP layout: round trip, the documented structure, determinism, CRCs."""
+"""Native MCAP layout version 1 (one message per sample): round trip, the documented structure, determinism, CRCs.
+
+Version 2 (the default) is tested in test_logformat_mcap_v2.py."""
 
 from __future__ import annotations
 
@@ -13,9 +15,15 @@ from mcap.stream_reader import StreamReader
 
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Log
-from pipeline.logformat import COMPACT_DECIMALS, file_sha256, read_mcap_native, write_mcap
+from pipeline.logformat import COMPACT_DECIMALS, file_sha256, read_mcap_native
+from pipeline.logformat import write_mcap as _write_mcap
 
 from logformat_samples import START_NS, expected_metadata, make_log
+
+
+def write_mcap(*args, **kwargs):
+    """The v1 writer (these tests are about layout version 1)."""
+    return _write_mcap(*args, version=1, **kwargs)
 
 
 @pytest.fixture
@@ -114,6 +122,8 @@ def test_documented_structure(tmp_path, log):
     assert json.loads(rig["gains"]) == {"lambda": 30.0, "eta": [1.5, 2.5]}
     fmt = metadata["pipeline.logformat"]
     assert fmt["format"] == "pipeline-native-mcap" and fmt["format_version"] == "1"
+    # message indexes (one per channel per chunk): what @mcap/core's McapIndexedReader requires
+    assert all(ci.message_index_offsets for ci in summary.chunk_indexes)
     assert "numeric_string" not in json.loads(fmt["json_keys"])
 
 

@@ -1,4 +1,4 @@
-"""The vectorised MCAP writer of the run outputs (pipeline.run.write_derived_mcap)."""
+"""derived.mcap's writer (pipeline.logformat.derived.write_derived_mcap, moved from pipeline.run): native v2 layout."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS
-from pipeline.logformat import COMPACT_DECIMALS, read_mcap_native
-from pipeline.run import write_derived_mcap
+from pipeline.logformat import read_mcap_native
+from pipeline.logformat.derived import DERIVED_DECIMALS, write_derived_mcap
 
 
 def _columns(n=5000, seed=1):
@@ -36,7 +36,7 @@ def _read(path):
         msgs = {}
         for _, channel, message in reader.iter_messages():
             msgs.setdefault(channel.topic, []).append((message.log_time, message.sequence,
-                                                       json.loads(message.data)["value"], message.data))
+                                                       json.loads(message.data), message.data))
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
     return summary, msgs, meta
 
@@ -49,9 +49,9 @@ def test_native_layout_round_trip_through_read_mcap_native(tmp_path):
     log = read_mcap_native(path)
     assert log.metadata["seed"] == 3 and log.metadata["gains"] == {"k": [1, 2.5]}
     assert log.warnings == ["w1"] and log.completeness == "complete"
-    np.testing.assert_allclose(log.time, t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(log.time, t, rtol=0, atol=0.5e-9)  # 9 decimals of seconds
     for name, values in cols.items():
-        step = 10.0 ** -COMPACT_DECIMALS[CHANNELS[name].unit]
+        step = 10.0 ** -DERIVED_DECIMALS[CHANNELS[name].unit]
         got = log.channel(name)
         assert np.array_equal(np.isnan(got), np.isnan(values))
         ok = ~np.isnan(values)
@@ -59,35 +59,49 @@ def test_native_layout_round_trip_through_read_mcap_native(tmp_path):
         assert np.max(np.abs(got[ok] - values[ok])) <= 0.5 * step + 4e-16 * np.max(np.abs(values[ok]))
 
 
-def test_prefixed_topics_statistics_and_text(tmp_path):
-    t, cols = _columns(n=40000)  # several 1 MiB chunks
+def test_prefixed_topics_batches_indexes_and_text(tmp_path):
+    t, cols = _columns(n=40000)  # several chunks
     path = write_derived_mcap(cols, t, tmp_path / "d.mcap", {"rig": "festo_slt20"}, chunk_size=256 * 1024)
     summary, msgs, meta = _read(path)
     assert {c.topic for c in summary.channels.values()} == {f"/derived/{c}" for c in cols}
     assert all(c.message_encoding == "json" for c in summary.channels.values())
-    assert {s.name for s in summary.schemas.values()} == {f"pipeline.Sample[{CHANNELS[c].unit}]" for c in cols}
+    assert {s.name for s in summary.schemas.values()} == {f"pipeline.Samples[{CHANNELS[c].unit}]" for c in cols}
     assert len(summary.chunk_indexes) > 2
-    assert summary.statistics.message_count == sum(int(np.isfinite(v).sum()) for v in cols.values())
+    # message indexes: every chunk index points at one per channel it holds (what McapIndexedReader needs)
+    assert all(ci.message_index_offsets and ci.message_index_length > 0 for ci in summary.chunk_indexes)
     assert meta["pipeline.logformat"]["format"] == "pipeline-derived-mcap"
+    assert meta["pipeline.logformat"]["format_version"] == "2"
     for name, values in cols.items():
         got = msgs[f"/derived/{name}"]
         assert [g[1] for g in got] == list(range(len(got)))  # per-channel sequence
-        times = np.array([g[0] for g in got])
-        assert np.array_equal(times, np.rint(t[np.isfinite(values)] * 1e9).astype(np.int64))
+        assert len(got) == 40  # 1000 samples per message
+        ok = np.isfinite(values)
+        times = np.concatenate([g[2]["t"] for g in got])
+        np.testing.assert_allclose(times, t[ok], rtol=0, atol=0.5e-9)
+        # log_time: the first sample of each message, in ns
+        assert [g[0] for g in got] == [int(round(g[2]["t"][0] * 1e9)) for g in got]
+    assert summary.statistics.message_count == sum(len(v) for v in msgs.values())
     # the text is "%.nf" of the value for these (no ties)
-    a = msgs["/derived/condition/acceleration"][:200]
-    vals = cols["condition/acceleration"][:200]
-    assert [m[3] for m in a] == [b'{"value":%s}' % (b"%.6f" % v) for v in vals]
+    first = msgs["/derived/condition/acceleration"][0][3]
+    vals = cols["condition/acceleration"][:1000]
+    assert first.split(b'"value":[')[1][:-2] == b",".join(b"%.5f" % v for v in vals)
 
 
 def test_time_order_across_channels(tmp_path):
-    t, cols = _columns(n=300)
+    t, cols = _columns(n=3300)
     path = write_derived_mcap(cols, t, tmp_path / "o.mcap", {})
     from mcap.reader import make_reader
 
     with open(path, "rb") as stream:
         stamps = [m.log_time for _, _, m in make_reader(stream).iter_messages(log_time_order=False)]
-    assert stamps == sorted(stamps)
+    assert stamps == sorted(stamps) and len(stamps) == 4 * len(cols)
+
+
+def test_deterministic_bytes(tmp_path):
+    t, cols = _columns(n=3000)
+    a = write_derived_mcap(cols, t, tmp_path / "a.mcap", {"rig": "x", "seed": 1})
+    b = write_derived_mcap(dict(reversed(list(cols.items()))), t, tmp_path / "b.mcap", {"seed": 1, "rig": "x"})
+    assert a.read_bytes() == b.read_bytes()
 
 
 def test_no_columns_still_a_valid_file(tmp_path):
@@ -102,6 +116,14 @@ def test_refuses_bad_input(tmp_path):
         write_derived_mcap({"not/a/channel": np.zeros(5)}, t, tmp_path / "x.mcap", {})
     with pytest.raises(BadInputError):
         write_derived_mcap({"position": np.zeros(5)}, np.zeros(5), tmp_path / "x.mcap", {})
-    with pytest.raises(BadInputError):
-        write_derived_mcap({"pressure_a": np.full(5, 1e14)}, t, tmp_path / "x.mcap", {})
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_values_too_large_for_fixed_decimals_still_exact_to_the_decimal(tmp_path):
+    # 1e14 Pa * 10 = 1e15 < 2**53: integer path; 1e16 Pa * 10 > 2**53: "%.1f" fallback
+    t = np.arange(4) * 1e-3
+    vals = np.array([1e14 + 0.1, 1e16, -3.25, 0.0])
+    path = write_derived_mcap({"pressure_a": vals}, t, tmp_path / "big.mcap", {}, prefix="",
+                              format_name="pipeline-native-mcap", warnings=[])
+    got = read_mcap_native(path).channel("pressure_a")
+    np.testing.assert_array_equal(got, [float("%.1f" % v) for v in vals])

@@ -1,0 +1,96 @@
+"""``derived.mcap``: the channels a run derives (condition/, observer/, replay/) as native v2 MCAP.
+
+Moved here from ``pipeline/run.py``.  The layout is the native v2 layout
+(:mod:`pipeline.logformat.mcap_v2`: one ``{"t":[...],"value":[...]}``
+message per channel per 1000 samples, message indexes, CRCs) with the topics
+under a prefix (``/derived/observer/energy/pressure_a``), so that the file
+opens in Foxglove beside the original log (topics ``/<channel>``) and in
+@mcap/core's indexed reader.  Values with :data:`DERIVED_DECIMALS`, zstd
+level :data:`DERIVED_ZSTD_LEVEL`: the file is smaller than the input log
+(docs/LOGFORMAT.md has the figures).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import BadInputError
+from pipeline.log import CHANNELS
+from pipeline.logformat.layout import COMPACT_DECIMALS, FORMAT_RECORD, RIG_RECORD, plain, start_time_ns
+
+__all__ = ["DERIVED_DECIMALS", "DERIVED_PREFIX", "DERIVED_ZSTD_LEVEL", "write_derived_mcap"]
+
+#: Topic prefix of the derived MCAP.
+DERIVED_PREFIX = "/derived"
+#: Fixed decimals per SI unit: those of the shipped datasets (0.1 Pa, 1 nm,
+#: 0.1 um/s, 10 um/s^2, 1 mK, 1e-12 m^2), far below every sensor's ADC step
+#: and every error the audit reports; the rest as COMPACT_DECIMALS.
+DERIVED_DECIMALS: dict[str, int] = {**COMPACT_DECIMALS, "Pa": 1, "m/s": 7, "m/s**2": 5, "K": 3, "m**2": 12}
+#: zstd level of the derived chunks: 9 is ~4x faster than the native logs' 19
+#: and still leaves derived.mcap below the input log (measured).
+DERIVED_ZSTD_LEVEL = 9
+
+
+def _flat_record(metadata: dict[str, Any]) -> tuple[dict[str, str], list[str]]:
+    record: dict[str, str] = {}
+    json_keys: list[str] = []
+    for key in sorted(metadata):
+        value = metadata[key]
+        if isinstance(value, str):
+            record[key] = value
+        else:
+            try:
+                record[key] = json.dumps(plain(value, key), sort_keys=True, ensure_ascii=False, allow_nan=False)
+            except BadInputError:  # NaN and other non-JSON values: kept readable, flagged as text
+                record[key] = str(value)
+                continue
+            json_keys.append(key)
+    return record, json_keys
+
+
+def write_derived_mcap(columns: dict[str, np.ndarray], time: np.ndarray, path: str | os.PathLike,
+                       metadata: dict[str, Any], *, prefix: str = DERIVED_PREFIX, chunk_size: int = 1 << 20,
+                       format_name: str = "pipeline-derived-mcap", warnings: list[str] | None = None,
+                       completeness: str | None = None, decimals: dict[str, int] | None = None,
+                       level: int = DERIVED_ZSTD_LEVEL) -> Path:
+    """Write canonical channels as a v2 MCAP with topics ``prefix + "/" + channel``, atomically.
+
+    ``columns`` maps canonical channel names (``CHANNELS``) to arrays on
+    ``time`` [s]; NaN samples are not written.  Metadata records: ``rig``
+    (the flat string map of ``metadata``, JSON for non-strings) and
+    ``pipeline.logformat`` (``format`` = ``format_name``, ``format_version``
+    2, ``json_keys``, ``topic_prefix``, ``decimals``, and ``warnings`` /
+    ``completeness`` when given).  With ``prefix=""``,
+    ``format_name="pipeline-native-mcap"`` and ``warnings`` given the file is
+    a native v2 log (what ``read_mcap_native`` and the ingest stage read; the
+    run benchmark writes its input log this way).
+    """
+    from pipeline.logformat.mcap_v2 import write_batched_mcap
+
+    names = [c for c in CHANNELS if c in columns]
+    unknown = sorted(set(columns) - set(names))
+    if unknown:
+        raise BadInputError(f"write_derived_mcap: non-canonical channels {unknown}")
+    t = np.asarray(time, dtype=float)
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        raise BadInputError("write_derived_mcap: time must increase strictly")
+    stamps = np.rint(t * 1e9).astype(np.int64) + np.int64(start_time_ns(metadata))
+    if t.size > 1 and not np.all(np.diff(stamps) > 0):
+        raise BadInputError("write_derived_mcap: time must increase by at least 1 ns per sample")
+    values = np.column_stack([np.asarray(columns[c], dtype=float) for c in names]) if names else np.zeros((t.size, 0))
+    values = np.where(np.isfinite(values), values, np.nan)  # an infinite estimate is an absent sample
+    chosen = DERIVED_DECIMALS if decimals is None else decimals
+    record, json_keys = _flat_record(metadata)
+    fmt = {"format": format_name, "format_version": "2", "json_keys": json.dumps(json_keys),
+           "topic_prefix": prefix, "decimals": json.dumps(chosen, sort_keys=True)}
+    if warnings is not None:
+        fmt["warnings"] = json.dumps(list(warnings), ensure_ascii=False)
+    if completeness is not None:
+        fmt["completeness"] = completeness
+    return write_batched_mcap(path, t, values, names, stamps, [(RIG_RECORD, record), (FORMAT_RECORD, fmt)],
+                              prefix=prefix, decimals=chosen, level=level, chunk_size=chunk_size)
