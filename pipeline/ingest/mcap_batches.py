@@ -4,14 +4,17 @@ A topic whose JSON schema is named ``pipeline.Samples[<unit>]`` is decoded
 here instead of by the general JSON path (which detects layouts, parses with
 ``pyarrow.json`` and scores time bases: ~10x slower on these payloads): one
 numba scan per chunk checks each payload against the exact pattern the
-writer produces and cuts out the number texts, and pyarrow casts them to
-float64 in one call (correctly rounded, like ``float()``).  Sample times on
+writer produces and parses the numbers in place.  Plain decimals of at most
+15 digits (what the fixed-decimal writers produce) are parsed exactly as
+``float()`` does: the digits as an integer m < 2**53 and one IEEE division
+by an exact power of ten 10**d (d <= 22) is the correctly rounded value
+(Clinger's fast path).  Other payloads (exact shortest texts of 16-17 digits,
+exponents, spaces) are decoded with ``json.loads``.  Sample times on
 the file clock: ``log_time + round(t_i * 1e9) - round(t_0 * 1e9)`` (the
 writer stamps a message with its first sample), i.e. the v1 stamps.
 
-A payload that does not match (hand-edited, another writer) is decoded with
-``json.loads``; one that does not decode at all is skipped and counted, as in
-the general path.
+A payload that does not decode at all is skipped and counted, as in the
+general path.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from collections.abc import Mapping
 import numpy as np
 from numba import njit
 
-from pipeline.ingest.mcap_decode import Batch, Blocks, SourceOut, TopicDecoder, _cast_numbers
+from pipeline.ingest.mcap_decode import Batch, Blocks, SourceOut, TopicDecoder
 from pipeline.ingest.raw import SourceInfo
 
 __all__ = ["BATCH_SCHEMA_PREFIX", "NativeBatchDecoder", "is_native_batch_schema"]
@@ -39,105 +42,111 @@ def is_native_batch_schema(name: str, encoding: str) -> bool:
     return encoding.lower() == "jsonschema" and name.startswith(BATCH_SCHEMA_PREFIX) and name.endswith("]")
 
 
-@njit(cache=True, nogil=True)
-def _is_number_char(c):
-    return (48 <= c <= 57) or c == 45 or c == 43 or c == 46 or c == 101 or c == 69
+_POW10 = np.array([10.0 ** k for k in range(23)])  # exact doubles
 
 
 @njit(cache=True, nogil=True)
-def _numbers(buf, a, end, stop, data, offsets, p, n):
-    """Comma-separated number texts from ``a`` up to byte ``stop``; returns (pos after stop, p, n, count) or -1."""
-    count = 0
-    q = a
-    if q < end and buf[q] == stop:  # empty array
-        return q + 1, p, n, 0
+def _decimal(buf, q, end, pow10):
+    """Parse ``-?digits(.digits)?`` at ``q``: (value, next position), or (nan, -1) when not that grammar
+    or beyond the exact fast path (> 15 digits, > 22 decimals)."""
+    neg = False
+    if q < end and buf[q] == 45:
+        neg = True
+        q += 1
+    m = 0
+    ndig = 0
+    dec = 0
+    seen_point = False
     while q < end:
-        start = q
-        while q < end and _is_number_char(buf[q]):
-            data[p] = buf[q]
-            p += 1
-            q += 1
-        if q == start or q >= end:
-            return -1, p, n, count
-        n += 1
-        offsets[n] = p
-        count += 1
-        if buf[q] == 44:
-            q += 1
-            continue
-        if buf[q] == stop:
-            return q + 1, p, n, count
-        return -1, p, n, count
-    return -1, p, n, count
+        c = buf[q]
+        if 48 <= c <= 57:
+            m = m * 10 + (c - 48)
+            ndig += 1
+            if seen_point:
+                dec += 1
+            if ndig > 15:
+                return np.nan, -1
+        elif c == 46 and not seen_point and ndig > 0:
+            seen_point = True
+        else:
+            break
+        q += 1
+    if ndig == 0 or dec > 22 or (seen_point and dec == 0):
+        return np.nan, -1
+    # m < 10**15 < 2**53 and 10**dec are exact doubles: one IEEE division is the correctly rounded value
+    value = m / pow10[dec]
+    return (-value if neg else value), q
 
 
 @njit(cache=True, nogil=True)
-def split_batches(buf, pay_off, pay_len, head, mid):
-    """Cut the t and value texts out of each payload of the exact native v2 pattern.
+def _array(buf, q, end, out, n, pow10):
+    """Numbers of a JSON array body up to its ']' into ``out[n:]``: (position after ']', new n) or (-1, n)."""
+    if q < end and buf[q] == 93:
+        return q + 1, n
+    while q < end:
+        value, q = _decimal(buf, q, end, pow10)
+        if q < 0 or q >= end:
+            return -1, n
+        out[n] = value
+        n += 1
+        c = buf[q]
+        q += 1
+        if c == 93:
+            return q, n
+        if c != 44:
+            return -1, n
+    return -1, n
 
-    Returns ``(good[m], t_data, t_offsets, v_data, v_offsets, counts[m])``;
-    offsets are int32 (pyarrow string arrays) over the good messages' samples.
+
+@njit(cache=True, nogil=True)
+def parse_batches(buf, pay_off, pay_len, head, mid, pow10):
+    """Times and values of each payload of the exact native v2 pattern, parsed in place.
+
+    Returns ``(good[m], t, v, counts[m])``: ``t`` / ``v`` hold the samples of
+    the good messages in order.  A payload that is not exactly
+    ``{"t":[...],"value":[...]}`` with plain decimals of at most 15 digits
+    (what the fixed-decimal writers produce) is not good: the caller decodes
+    it with ``json.loads``.
     """
     m = pay_off.size
-    total = 0
+    bound = 0
     for j in range(m):
-        total += pay_len[j]
-    t_data = np.empty(total, np.uint8)
-    v_data = np.empty(total, np.uint8)
-    t_off = np.zeros(total // 2 + 2, np.int32)
-    v_off = np.zeros(total // 2 + 2, np.int32)
+        bound += pay_len[j] // 2 + 1
+    t = np.empty(bound, np.float64)
+    v = np.empty(bound, np.float64)
     good = np.zeros(m, np.bool_)
     counts = np.zeros(m, np.int64)
-    tp = vp = 0
-    tn = vn = 0
+    nt = 0
+    nv = 0
     for j in range(m):
         a = pay_off[j]
         end = a + pay_len[j]
-        ok = end - a >= head.size + mid.size + 2
-        if ok:
-            for i in range(head.size):
-                if buf[a + i] != head[i]:
-                    ok = False
-                    break
+        if end - a < head.size + mid.size + 2:
+            continue
+        ok = True
+        for i in range(head.size):
+            if buf[a + i] != head[i]:
+                ok = False
+                break
         if not ok:
             continue
-        tp0, tn0, vp0, vn0 = tp, tn, vp, vn
-        q, tp, tn, ct = _numbers(buf, a + head.size, end, 93, t_data, t_off, tp, tn)  # up to ']'
-        ok = q >= 0 and end - q >= mid.size - 1 + 2
-        if ok:
-            for i in range(1, mid.size):  # the ']' is consumed
-                if buf[q + i - 1] != mid[i]:
-                    ok = False
-                    break
-        if ok:
-            q, vp, vn, cv = _numbers(buf, q + mid.size - 1, end, 93, v_data, v_off, vp, vn)
-            ok = q >= 0 and q + 1 == end and buf[q] == 125 and cv == ct
+        q, nt1 = _array(buf, a + head.size, end, t, nt, pow10)
+        if q < 0 or end - q < mid.size + 1:
+            continue
+        for i in range(1, mid.size):  # the ']' is consumed
+            if buf[q + i - 1] != mid[i]:
+                ok = False
+                break
         if not ok:
-            tp, tn, vp, vn = tp0, tn0, vp0, vn0
+            continue
+        q, nv1 = _array(buf, q + mid.size - 1, end, v, nv, pow10)
+        if q < 0 or q + 1 != end or buf[q] != 125 or nv1 - nv != nt1 - nt:
             continue
         good[j] = True
-        counts[j] = ct
-    return good, t_data[:tp], t_off[: tn + 1], v_data[:vp], v_off[: vn + 1], counts
-
-
-#: Parsed time arrays of recent chunks, keyed by their text: every channel of a
-#: block carries the same ``t`` array, so it is parsed once per chunk, not once per topic.
-_TIME_CACHE: dict[tuple[int, int], tuple[bytes, np.ndarray]] = {}
-_TIME_CACHE_SIZE = 8
-
-
-def _cached_times(data: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    text = data.tobytes()
-    key = (len(text), hash(text))
-    hit = _TIME_CACHE.get(key)
-    if hit is not None and hit[0] == text and hit[1].size == offsets.size - 1:
-        return hit[1]
-    times = _cast_numbers(data, offsets)
-    times.flags.writeable = False  # shared between topics
-    if len(_TIME_CACHE) >= _TIME_CACHE_SIZE:
-        _TIME_CACHE.pop(next(iter(_TIME_CACHE)))
-    _TIME_CACHE[key] = (text, times)
-    return times
+        counts[j] = nt1 - nt
+        nt = nt1
+        nv = nv1
+    return good, t[:nt], v[:nv], counts
 
 
 class NativeBatchDecoder(TopicDecoder):
@@ -155,17 +164,10 @@ class NativeBatchDecoder(TopicDecoder):
         if m == 0:
             return
         self.counts.total += m
-        good, t_data, t_off, v_data, v_off, counts = split_batches(batch.buf, batch.pay_off, batch.pay_len,
-                                                                   _HEAD, _MID)
+        good, t, v, counts = parse_batches(batch.buf, batch.pay_off, batch.pay_len, _HEAD, _MID, _POW10)
         stamp_ok = batch.log_time >= 0
         good_rows = np.flatnonzero(good)
-        try:
-            t = _cached_times(t_data, t_off)
-            v = _cast_numbers(v_data, v_off)
-        except ValueError:  # pyarrow.ArrowInvalid: a text the character scan let through ("1e", "--1")
-            good[:] = False
-        else:
-            self._append(t, v, counts[good_rows], batch.log_time[good_rows])
+        self._append(t, v, counts[good_rows], batch.log_time[good_rows])
         slow = np.flatnonzero(~good & stamp_ok)
         bad = ~stamp_ok & ~good
         for j in slow.tolist():

@@ -14,11 +14,7 @@ import lz4 from "lz4js";
 
 const decompressHandlers = {
   zstd: (buffer, size) => zstdDecompress(buffer, new Uint8Array(Number(size))),
-  lz4: (buffer, size) => {
-    const out = new Uint8Array(Number(size));
-    lz4.decompressBlock(buffer, out, 0, buffer.length, 0);
-    return out;
-  },
+  lz4: (buffer, size) => Uint8Array.from(lz4.decompress(buffer, Number(size))), // LZ4 frame format
 };
 
 function topicEntry(topics, channel, schema, logTime) {
