@@ -55,9 +55,15 @@ STANDARD_ATMOSPHERE = 101325.0
 
 @lru_cache(maxsize=1)
 def _registry() -> "pint.UnitRegistry":
+    # One registry per process.  cache_folder=":auto:" keeps pint's parsed definition files in the
+    # user cache folder (pint's own option, via flexcache): 0.1 s instead of 1-2 s per process start
+    # (measured by `python -m pipeline bench startup`).  An unusable cache folder falls back to parsing.
     import pint
 
-    return pint.UnitRegistry()
+    try:
+        return pint.UnitRegistry(cache_folder=":auto:")
+    except OSError:
+        return pint.UnitRegistry()
 
 
 def __getattr__(name: str) -> Any:

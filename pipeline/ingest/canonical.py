@@ -212,6 +212,8 @@ def _convert(m: _Mapped, path: Path | None) -> tuple[np.ndarray, str, dict[str, 
         if spec.gauge:
             si_values = si_values + spec.atmospheric_pressure
         info["calibration"] = {"gain": cal.gain, "offset": cal.offset, "scale_si": cal.scale, "offset_si": cal.offset_si}
+    elif unit == si and (spec is None or not spec.gauge):
+        si_values = values  # declared in the channel's own SI unit (our native layout): no pint, no pass
     else:
         try:
             parsed = parse_unit(unit)
