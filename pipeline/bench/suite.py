@@ -28,6 +28,8 @@ AREAS: dict[str, tuple[str, str]] = {
     "report": ("pipeline.bench.report", "run_report_benchmark"),
     "book": ("pipeline.bench.report", "run_book_benchmark"),
     "batch": ("pipeline.bench.batch", "run_batch_benchmark"),
+    "logformat": ("pipeline.bench.logformat", "run_logformat_benchmark"),
+    "startup": ("pipeline.bench.startup", "run_startup_benchmark"),
 }
 
 

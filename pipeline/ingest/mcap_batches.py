@@ -99,14 +99,28 @@ def _array(buf, q, end, out, n, pow10):
 
 
 @njit(cache=True, nogil=True)
-def parse_batches(buf, pay_off, pay_len, head, mid, pow10):
+def _same_text(buf, a, b, ref_text, ra, rb):
+    if b - a != rb - ra:
+        return False
+    for i in range(b - a):
+        if buf[a + i] != ref_text[ra + i]:
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def parse_batches(buf, pay_off, pay_len, head, mid, pow10, ref_text, ref_off, ref_t, ref_toff):
     """Times and values of each payload of the exact native v2 pattern, parsed in place.
 
-    Returns ``(good[m], t, v, counts[m])``: ``t`` / ``v`` hold the samples of
-    the good messages in order.  A payload that is not exactly
-    ``{"t":[...],"value":[...]}`` with plain decimals of at most 15 digits
-    (what the fixed-decimal writers produce) is not good: the caller decodes
-    it with ``json.loads``.
+    Returns ``(good[m], t, v, counts[m], texts, text_off, t_off)``: ``t`` /
+    ``v`` hold the samples of the good messages in order; ``texts`` /
+    ``text_off`` / ``t_off`` are this call's ``t`` array texts and where their
+    times are, to pass as the ``ref_*`` of the next call.  Every channel of a
+    block carries the same ``t`` array, so the next topic of the same chunk
+    finds its texts there (byte-compared) and copies the times instead of
+    parsing them.  A payload that is not exactly ``{"t":[...],"value":[...]}``
+    with plain decimals of at most 15 digits (what the fixed-decimal writers
+    produce) is not good: the caller decodes it with ``json.loads``.
     """
     m = pay_off.size
     bound = 0
@@ -114,10 +128,16 @@ def parse_batches(buf, pay_off, pay_len, head, mid, pow10):
         bound += pay_len[j] // 2 + 1
     t = np.empty(bound, np.float64)
     v = np.empty(bound, np.float64)
+    texts = np.empty(bound * 2, np.uint8)
+    text_off = np.zeros(m + 1, np.int64)
+    t_off = np.zeros(m + 1, np.int64)
     good = np.zeros(m, np.bool_)
     counts = np.zeros(m, np.int64)
+    n_ref = ref_off.size - 1
     nt = 0
     nv = 0
+    ntext = 0
+    k = 0  # messages recorded in texts
     for j in range(m):
         a = pay_off[j]
         end = a + pay_len[j]
@@ -130,7 +150,21 @@ def parse_batches(buf, pay_off, pay_len, head, mid, pow10):
                 break
         if not ok:
             continue
-        q, nt1 = _array(buf, a + head.size, end, t, nt, pow10)
+        ta = a + head.size
+        tb = ta
+        while tb < end and buf[tb] != 93:
+            tb += 1
+        if tb >= end:
+            continue
+        nt1 = -1
+        if j < n_ref and _same_text(buf, ta, tb, ref_text, ref_off[j], ref_off[j + 1]):
+            c = ref_toff[j + 1] - ref_toff[j]
+            for i in range(c):
+                t[nt + i] = ref_t[ref_toff[j] + i]
+            nt1 = nt + c
+            q = tb + 1
+        else:
+            q, nt1 = _array(buf, ta, end, t, nt, pow10)
         if q < 0 or end - q < mid.size + 1:
             continue
         for i in range(1, mid.size):  # the ']' is consumed
@@ -144,9 +178,29 @@ def parse_batches(buf, pay_off, pay_len, head, mid, pow10):
             continue
         good[j] = True
         counts[j] = nt1 - nt
+        # remember this message's t text (by message index j: the next topic's j-th message is the same block)
+        while k < j:
+            text_off[k + 1] = ntext
+            t_off[k + 1] = nt
+            k += 1
+        for i in range(tb - ta):
+            texts[ntext + i] = buf[ta + i]
+        ntext += tb - ta
+        text_off[j + 1] = ntext
+        t_off[j + 1] = nt1
+        k = j + 1
         nt = nt1
         nv = nv1
-    return good, t[:nt], v[:nv], counts
+    while k < m:
+        text_off[k + 1] = ntext
+        t_off[k + 1] = nt
+        k += 1
+    return good, t[:nt], v[:nv], counts, texts[:ntext], text_off, t_off
+
+
+#: t texts and times of the last batch decoded (any topic): the reference of the next one.
+_NO_REF = (np.empty(0, np.uint8), np.zeros(1, np.int64), np.empty(0), np.zeros(1, np.int64))
+_last_ref = _NO_REF
 
 
 class NativeBatchDecoder(TopicDecoder):
@@ -164,7 +218,11 @@ class NativeBatchDecoder(TopicDecoder):
         if m == 0:
             return
         self.counts.total += m
-        good, t, v, counts = parse_batches(batch.buf, batch.pay_off, batch.pay_len, _HEAD, _MID, _POW10)
+        global _last_ref
+        ref = _last_ref  # read once: another thread may replace it (then only the reuse is lost)
+        good, t, v, counts, texts, text_off, t_off = parse_batches(batch.buf, batch.pay_off, batch.pay_len, _HEAD,
+                                                                   _MID, _POW10, *ref)
+        _last_ref = (texts, text_off, t, t_off)
         stamp_ok = batch.log_time >= 0
         good_rows = np.flatnonzero(good)
         self._append(t, v, counts[good_rows], batch.log_time[good_rows])
