@@ -10,7 +10,7 @@ emulated 8-10 s run): the first ``SKIP_SECONDS`` are cut (start-up from
 rest), the rest is cut to a whole number of reference periods and repeated
 with ``numpy.tile`` (so the reference phase is continuous at each join; the
 plant states jump by the cycle-to-cycle differences of a settled loop).  The
-files are native MCAP (:func:`pipeline.run.write_derived_mcap`, no prefix),
+files are native MCAP (:func:`pipeline.logformat.derived.write_derived_mcap`, no prefix),
 cached in ``workdir`` under a name carrying the experiment, the duration and
 the software version; building them is timed separately and not counted.
 
@@ -46,7 +46,7 @@ SKIP_SECONDS = 2.0
 def tiled_dataset(workdir: Path, experiment: str, duration: float) -> tuple[Path, float]:
     """(cached tiled log of ``duration`` s built from ``datasets/<experiment>.mcap``, build seconds now)."""
     from pipeline.ingest import read_log
-    from pipeline.run import write_derived_mcap
+    from pipeline.logformat.derived import write_derived_mcap
 
     path = workdir / f"labday_{experiment}_{duration:g}s_v{__version__}.mcap"
     if path.is_file():

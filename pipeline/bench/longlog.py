@@ -17,7 +17,7 @@ from one short emulated run:
    set to 0 (the start-up was cut) and a ``tiled_from`` note.
 
 The file is the native MCAP layout written by
-:func:`pipeline.run.write_derived_mcap` (no topic prefix), cached under a name
+:func:`pipeline.logformat.derived.write_derived_mcap` (no topic prefix), cached under a name
 carrying the experiment, the duration and the software version.
 """
 
@@ -71,7 +71,7 @@ def tile_bounds(time: np.ndarray, period: float | None) -> tuple[int, int]:
 
 def tiled_log(workdir: str | os.PathLike, experiment: str, duration: float) -> tuple[Path, float]:
     """(path of the cached tiled log of ``duration`` seconds, seconds spent building it now; 0 if cached)."""
-    from pipeline.run import write_derived_mcap
+    from pipeline.logformat.derived import write_derived_mcap
 
     folder = Path(workdir)
     folder.mkdir(parents=True, exist_ok=True)

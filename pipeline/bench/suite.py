@@ -30,6 +30,8 @@ AREAS: dict[str, tuple[str, str]] = {
     "batch": ("pipeline.bench.batch", "run_batch_benchmark"),
     "scaling": ("pipeline.bench.scaling", "run_scaling_benchmark"),
     "labday": ("pipeline.bench.labday", "run_labday_benchmark"),
+    "logformat": ("pipeline.bench.logformat", "run_logformat_benchmark"),
+    "startup": ("pipeline.bench.startup", "run_startup_benchmark"),
 }
 #: Areas that take tens of minutes (long logs): run only when named, not by a bare ``bench``.
 LONG_AREAS = ("scaling", "labday")
