@@ -205,6 +205,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_INTERNAL if broken else EXIT_OK
 
 
+def _cmd_convert(args: argparse.Namespace) -> int:
+    from pipeline.ingest import read_log
+    from pipeline.logformat.ros2 import write_ros2_bag
+
+    log = read_log(args.log, config=args.config)
+    out = write_ros2_bag(log, args.output, storage=args.storage, compression=args.compression)
+    print(f"wrote ROS 2 bag {out} ({args.storage}, {log.data.shape[1]} topics, {log.data.shape[0]} time points)")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m pipeline",
@@ -226,11 +236,23 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=_cmd_simulate)
 
     ins = sub.add_parser("inspect", help="print a log's channels, units, rates, duration, gaps, completeness, metadata",
-                         description="Read a log (MCAP or CSV) as the pipeline does and describe it.")
-    ins.add_argument("log", help="the log file (.mcap, .csv)")
+                         description="Read a log (MCAP, CSV, ROS bag, .mat, .tdms, .mf4) as the pipeline does and "
+                                     "describe it; the file's own topics/variables with types and fields are listed too.")
+    ins.add_argument("log", help="the log file (.mcap, .csv, .db3, a ROS 2 bag folder, .bag, .mat, .tdms, .mf4)")
     ins.add_argument("--config", help="rig config (TOML) mapping foreign topics/columns to channels")
     ins.add_argument("--json", action="store_true", help="machine-readable output")
     ins.set_defaults(func=_cmd_inspect)
+
+    con = sub.add_parser("convert", help="write a log (any readable format) as a ROS 2 bag (docs/FORMATS.md)",
+                         description="Read a log as the pipeline does and write it as a ROS 2 bag folder: one topic "
+                                     "per channel, sensor_msgs/FluidPressure for pressures, std_msgs/Float64 else, "
+                                     "the metadata in metadata.yaml custom_data.")
+    con.add_argument("log", help="the log (.mcap, .csv, a bag, .mat, .tdms, .mf4)")
+    con.add_argument("-o", "--output", required=True, help="the bag folder to write (replaced)")
+    con.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default: %(default)s)")
+    con.add_argument("--compression", choices=("none", "zstd"), default="none", help="default: %(default)s")
+    con.add_argument("--config", help="rig config (TOML) for a foreign log layout")
+    con.set_defaults(func=_cmd_convert)
 
     run = sub.add_parser("run", help="audit one log: observers offline, model replay, tracking, pass/fail criteria",
                          description="Ingest, condition, run every observer offline, replay the plant model, "

@@ -61,6 +61,7 @@ _MEASURED = (
     ("inlet_valve", "dimensionless", "binary liquid inlet valve state, 1 = open"),
     ("exhaust_valve", "dimensionless", "exhaust valve command, 1 = fully open"),
     ("mass_flow_inlet", "kg/s", "measured liquid mass flow through the inlet valve (calibration)"),
+    ("force", "N", "measured force on the piston rod (load cell, e.g. geometry_msgs/WrenchStamped)"),
 )
 _TRUTH = (
     ("truth/position", "m", "true piston position"),

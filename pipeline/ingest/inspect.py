@@ -36,11 +36,45 @@ def inspect_log(path: str | os.PathLike[str], config: Any = None) -> dict[str, A
     Raises:
         IngestError subclasses, exactly as :func:`pipeline.ingest.read_log`.
     """
-    from pipeline.ingest import read_log
+    from pipeline.ingest import UnknownTopicError, read_log, read_raw
 
     target = Path(path)
-    log = read_log(target, config)
-    return inspection_of(log, target)
+    try:
+        log = read_log(target, config)
+    except UnknownTopicError as exc:
+        if config is not None:
+            raise
+        # a foreign layout without a config: show what the file holds, to write one
+        raw = read_raw(target)
+        return {"file": str(target), "format": raw.format, "completeness": raw.completeness,
+                "channels": {}, "sources": source_table(raw),
+                "warnings": [f"no rig config: {exc}"] + list(raw.warnings)}
+    report = inspection_of(log, target)
+    if report.get("format") in _LISTED_FORMATS:
+        report["sources"] = source_table(read_raw(target, config))
+    return report
+
+
+#: Formats whose own topics / variables are listed by ``inspect`` (fields and types).
+_LISTED_FORMATS = ("ros2-mcap", "ros1-mcap", "ros2-db3", "ros1-bag", "mat", "tdms", "mdf")
+
+
+def source_table(raw: Any) -> list[dict[str, Any]]:
+    """The file's own source channels: name, topic/group/variable, field, type, unit, samples, span."""
+    rows = []
+    for name, ch in raw.channels.items():
+        info = raw.sources.get(name)
+        rows.append({
+            "source": name,
+            "topic": getattr(info, "topic", None),
+            "field": getattr(info, "field", None),
+            "type": getattr(info, "type", None) or getattr(info, "encoding", None),
+            "unit": ch.unit,
+            "samples": int(ch.values.size),
+            "start": float(ch.time[0]) if ch.time.size else None,
+            "end": float(ch.time[-1]) if ch.time.size else None,
+        })
+    return rows
 
 
 def _finite_or_none(value: Any) -> Any:
@@ -190,6 +224,14 @@ def format_inspection(d: dict[str, Any]) -> str:
             if len(text) > 100:
                 text = text[:97] + "..."
             lines.append(f"  {key}: {text}")
+    sources = d.get("sources") or []
+    if sources:
+        rows = [("source (file)", "topic / group", "field", "type", "unit", "samples")]
+        rows += [(str(r["source"]), str(r.get("topic") or "-"), str(r.get("field") or "-"), str(r.get("type") or "-"),
+                  str(r.get("unit") or "?"), str(r.get("samples"))) for r in sources]
+        widths = [max(len(row[k]) for row in rows) for k in range(len(rows[0]))]
+        lines += ["", f"sources       {len(sources)} in the file (map them in a rig config: docs/FORMATS.md)"]
+        lines += ["  " + "  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
     warnings = d.get("warnings", [])
     lines += ["", f"warnings      {len(warnings) if warnings else 'none'}"]
     lines += [f"  - {w}" for w in warnings]

@@ -14,7 +14,9 @@ chunk in bulk (:mod:`pipeline.ingest.mcap_decode`).
 (``{"value": x}`` or one numeric field: source = topic), one message with
 several numeric fields (source = ``topic/field``), batched arrays (with a
 time array, or log_time + index / rate).  Encodings: ``json`` (with or
-without a ``jsonschema``) and ``protobuf`` (schema = FileDescriptorSet).  Our
+without a ``jsonschema``), ``protobuf`` (schema = FileDescriptorSet) and the
+ROS ones, ``cdr`` (ROS 2, ``ros2msg`` / ``ros2idl`` schemas) and ``ros1``
+(:mod:`pipeline.ingest.ros_mcap`, bulk decoded by :mod:`pipeline.ingest.ros_layout`).  Our
 native layout (``datasets/README.md``) needs no mapping: units come from the
 channel metadata, ``Log.metadata`` from the ``rig`` record.
 
@@ -766,9 +768,18 @@ class _McapFile:
                     dec = _Unsupported(ch.topic, f"protobuf schema {schema.name!r} unusable: {cls}", fatal=True)
                 else:
                     dec = ProtobufDecoder(ch.topic, ch.metadata, spec, cls, library_only=self.pb_library)
+        elif enc in ("cdr", "ros1"):
+            if ch.schema_id and schema is None:
+                return None  # the schema may come later (summary)
+            from pipeline.ingest.ros_mcap import ros_decoder
+
+            dec = ros_decoder(ch.topic, enc, schema, ch.metadata, spec) or _Unsupported(
+                ch.topic, "a ROS channel without a schema (message type unknown)", fatal=spec is not None)
+            if isinstance(dec, str):
+                dec = _Unsupported(ch.topic, dec, fatal=spec is not None)
         else:
             dec = _Unsupported(ch.topic, f"message encoding {ch.message_encoding!r} is not supported "
-                               "(json and protobuf are)", fatal=spec is not None)
+                               "(json, protobuf, cdr and ros1 are)", fatal=spec is not None)
         self.decoders[cid] = dec
         return dec
 

@@ -69,8 +69,9 @@ class SourceInfo:
 
     topic: str
     field: str | None  # JSON / protobuf field path ("a.b"), None for the whole payload
-    encoding: str  # "json" or "protobuf"
+    encoding: str  # "json", "protobuf", "cdr", "ros1", "mat", "tdms", "mdf"
     layout: str  # "scalar", "fields" or "batched"
+    type: str | None = None  # message type (ROS) or the file's data type, for inspect
 
 
 @dataclass
