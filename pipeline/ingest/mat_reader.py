@@ -64,8 +64,12 @@ def _load_v5(target: Path) -> dict[str, Any]:
 
     try:
         data = scipy.io.loadmat(target, simplify_cells=True, mat_dtype=False)
-    except NotImplementedError as exc:  # scipy's word for a v7.3 file
-        raise _V73() from exc
+    except Exception as exc:  # NotImplementedError is scipy's word for v7.3; an HDF5 body is v7.3 whatever it says
+        import h5py
+
+        if isinstance(exc, NotImplementedError) or h5py.is_hdf5(target):
+            raise _V73() from exc
+        raise
     return {k: _v5_node(v) for k, v in data.items() if not k.startswith("__")}
 
 
@@ -153,7 +157,8 @@ def _time_vector(node: dict, explicit: str | None) -> tuple[str, np.ndarray] | N
     names += [k for k in node if isinstance(k, str) and k.lower() in TIME_NAMES]
     for key in names:
         value = node.get(key)
-        if isinstance(value, np.ndarray) and value.dtype.kind in "fiu" and value.size > 0 and 1 in (value.shape or (1,)):
+        if isinstance(value, np.ndarray) and value.dtype.kind in "fiu" and value.size > 0 and (
+                value.ndim <= 1 or value.size in value.shape):
             return key, value.reshape(-1).astype(float)
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             return key, np.array([float(value)])

@@ -35,6 +35,28 @@ class MdfError(IngestError):
     """An MDF file asammdf cannot read."""
 
 
+def _open(MDF, target: Path):
+    """``(mdf, None)`` or ``(None, why)``.  The half-built object of a failed open is freed
+    here, not chained to our error: its ``__del__`` raises AttributeError (asammdf 8.x), and
+    run later by the garbage collector inside an unrelated ``compile`` that breaks CPython
+    3.11's AST recursion counter (SystemError far from here)."""
+    import gc
+    import sys
+
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda _info: None
+    failure = None
+    try:
+        try:
+            return MDF(target), None
+        except Exception as exc:  # asammdf raises MdfException, struct.error, ValueError, KeyError
+            failure = f"{type(exc).__name__}: {str(exc)[:200]}"
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+    return None, failure
+
+
 def read_mdf(path: str | os.PathLike[str], config: Any = None):
     """Read an MDF file into a RawLog (see the module docstring)."""
     from asammdf import MDF
@@ -45,10 +67,9 @@ def read_mdf(path: str | os.PathLike[str], config: Any = None):
     level = logger.level
     logger.setLevel(logging.CRITICAL)  # its warnings go to our notes, not to stderr
     try:
-        try:
-            mdf = MDF(target)
-        except Exception as exc:  # asammdf raises MdfException, struct.error, ValueError, KeyError
-            raise MdfError(target, f"not a readable MDF file ({type(exc).__name__}: {str(exc)[:200]})") from exc
+        mdf, failure = _open(MDF, target)
+        if mdf is None:
+            raise MdfError(target, f"not a readable MDF file ({failure})")
         try:
             wanted: list[tuple[str, int, int]] = []
             for gi, group in enumerate(mdf.groups):

@@ -24,6 +24,7 @@ dropped with a warning by npTDMS); one npTDMS cannot parse is a
 
 from __future__ import annotations
 
+import logging
 import os
 import warnings as pywarnings
 from pathlib import Path
@@ -60,6 +61,10 @@ def read_tdms(path: str | os.PathLike[str], config: Any = None):
 
     target = Path(path)
     notes: list[str] = []
+    handler = _Notes()
+    logger = logging.getLogger("nptdms")
+    logger.addHandler(handler)
+    propagate, logger.propagate = logger.propagate, False  # npTDMS's warnings become ours, not stderr lines
     try:
         with pywarnings.catch_warnings(record=True) as caught:
             pywarnings.simplefilter("always")
@@ -70,6 +75,10 @@ def read_tdms(path: str | os.PathLike[str], config: Any = None):
         notes += [f"npTDMS: {w.message}" for w in caught]
     except Exception as exc:  # npTDMS raises ValueError, KeyError, struct.error, EOFError on bad bytes
         raise TdmsError(target, f"not a readable TDMS file ({type(exc).__name__}: {str(exc)[:200]})") from exc
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+    notes += [f"npTDMS: {m}" for m in handler.messages]
     time_spec = getattr(getattr(config, "time", None), "source", None)
     time_unit = getattr(getattr(config, "time", None), "unit", None)
     sources: list[ArraySource] = []
@@ -95,7 +104,19 @@ def read_tdms(path: str | os.PathLike[str], config: Any = None):
             time, values = time[:n], values[:n]
             unit = str(ch.properties.get("unit_string", "")).strip() or None
             sources.append(ArraySource(f"{group}/{ch.name}", time, values, unit, group, ch.name, start))
-    return raw_from_sources(target, sources, "tdms", metadata, notes)
+    raw = raw_from_sources(target, sources, "tdms", metadata, notes)
+    if handler.messages:  # npTDMS read a cut or inconsistent last segment as far as it goes
+        raw.completeness = "truncated"
+    return raw
+
+
+class _Notes(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
 
 
 def _numeric(values: np.ndarray) -> bool:
