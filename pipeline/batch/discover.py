@@ -4,7 +4,8 @@ Rules (docs/BATCH.md):
 
 - a file named on the command line is taken whatever its extension (the user asked for it);
   its root is its folder;
-- a folder is walked recursively; files ending in ``.mcap`` or ``.csv`` (any case) are taken,
+- a folder is walked recursively; files ending in ``.mcap``, ``.csv``, ``.db3``, ``.bag``, ``.mat``,
+  ``.tdms`` or ``.mf4`` (any case) are taken,
   everything else (notes.txt, parameter files ...) is ignored; the folder is the root;
 - hidden folders and files (name starting with ``.``: ``.tmp``, ``.git``) are skipped;
 - symbolic links to folders are followed, but a folder already visited (same device and
@@ -26,8 +27,9 @@ from pathlib import Path
 
 from pipeline.errors import BadInputError
 
-#: Extensions taken from folders (compared lower-case).
-LOG_SUFFIXES = (".mcap", ".csv")
+#: Extensions taken from folders (compared lower-case); the lab formats of docs/FORMATS.md too
+#: (a ROS 2 bag folder is walked like any folder: its .mcap / .db3 file is the log).
+LOG_SUFFIXES = (".mcap", ".csv", ".db3", ".bag", ".mat", ".tdms", ".mf4")
 
 
 def _walk(root: Path, skip: set[tuple[int, int]]) -> list[Path]:

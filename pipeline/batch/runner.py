@@ -672,7 +672,7 @@ def run_batch(inputs: Sequence[str | os.PathLike], outdir: str | os.PathLike,
     out.mkdir(parents=True, exist_ok=True)
     pairs = discover(inputs, out)
     if not pairs:
-        raise BadInputError(f"no logs (*.mcap, *.csv) found in {', '.join(str(i) for i in inputs)}")
+        raise BadInputError(f"no logs (*.mcap, *.csv, *.db3, *.bag, *.mat, *.tdms, *.mf4) found in {', '.join(str(i) for i in inputs)}")
     lock = _lock(out)
     try:
         started = _now()

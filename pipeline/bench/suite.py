@@ -22,6 +22,7 @@ from pipeline import __version__
 AREAS: dict[str, tuple[str, str]] = {
     "ingest_mcap": ("pipeline.bench.ingest_mcap", "run_ingest_mcap_benchmark"),
     "ingest_csv": ("pipeline.bench.ingest_csv", "run_ingest_csv_benchmark"),
+    "ingest-formats": ("pipeline.bench.ingest_formats", "run_ingest_formats_benchmark"),
     "differentiate": ("pipeline.bench.differentiate", "run_differentiation_benchmark"),
     "observers": ("pipeline.bench.observers", "run_observer_benchmark"),
     "run": ("pipeline.bench.run", "run_run_benchmark"),

@@ -61,9 +61,9 @@ def bag_metadata(folder: Path) -> tuple[dict[str, Any], list[str]]:
     if not target.is_file():
         return {}, []
     try:
-        from ruamel.yaml import YAML
+        import yaml  # PyYAML's C loader: ruamel (rosbags' own) takes ~0.2 s per metadata.yaml
 
-        doc = YAML(typ="safe").load(target.read_text(encoding="utf-8"))
+        doc = yaml.load(target.read_text(encoding="utf-8"), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
         info = (doc or {}).get("rosbag2_bagfile_information", {}) or {}
         custom = info.get("custom_data") or {}
     except Exception as exc:  # YAML errors, a non-mapping document
@@ -234,14 +234,21 @@ def _read_with_rosbags(target: Path, spec: McapMapping, ros1: bool) -> RawLog:
         stamps: dict[int, list[int]] = {cid: [] for cid in decoders}
         wanted = [c for c in connections if c.id in decoders]
         n_read = 0
+        not_bytes = 0
         try:
             for conn, stamp, data in reader.messages(connections=wanted):
-                payloads[conn.id].append(data)
+                if not isinstance(data, (bytes, bytearray, memoryview)) or not isinstance(stamp, int):
+                    not_bytes += 1  # a damaged .db3 row (SQLite keeps any type in any column)
+                    continue
+                payloads[conn.id].append(bytes(data))
                 stamps[conn.id].append(stamp)
                 n_read += 1
         except Exception as exc:  # a damaged bag: keep what was read
             truncated = True
             warnings.append(f"reading stopped after {n_read} messages: {_why(exc)}; the rest of the bag is lost")
+        if not_bytes:
+            warnings.append(f"{not_bytes} message rows whose data or timestamp is not bytes / an integer skipped")
+            truncated = True
     finally:
         try:
             reader.close()

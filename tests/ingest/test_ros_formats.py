@@ -174,3 +174,17 @@ def test_inspect_lists_topics_types_and_fields_without_a_config(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "sensor_msgs/msg/JointState" in proc.stdout and "position.piston" in proc.stdout
     assert "rig_msgs/msg/State" in proc.stdout and "chamber.pressure_a" in proc.stdout
+
+
+def test_the_shipped_ros2_example_config_reads_a_rosbags_bag(tmp_path):
+    from pipeline.ingest.config import example_config_path
+
+    bag = R.write_ros2(tmp_path / "bag", 100)
+    text = example_config_path("ros2_joint_state").read_text().replace('"/diagnostics"]', '"/pressure_b"]')
+    log = read_log(bag, _config(text))
+    s = R.signals(100)
+    assert np.array_equal(log.channel("position"), s["piston"])
+    assert np.array_equal(log.channel("pressure_a"), s["pa"])
+    assert np.allclose(log.channel("pressure_b"), s["pb"], rtol=1e-12)  # kPa in rig_msgs/Chamber
+    assert np.array_equal(log.channel("force"), s["force"])
+    assert np.allclose(log.channel("valve_area"), s["area"] * 1e-6, rtol=1e-12)  # the config says mm**2
