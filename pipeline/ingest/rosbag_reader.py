@@ -248,13 +248,15 @@ def _read_with_rosbags(target: Path, spec: McapMapping, ros1: bool) -> RawLog:
             warnings.append(f"reading stopped after {n_read} messages: {_why(exc)}; the rest of the bag is lost")
         if not_bytes:
             warnings.append(f"{not_bytes} message rows whose data or timestamp is not bytes / an integer skipped")
-            truncated = True
     finally:
         try:
             reader.close()
         except Exception:  # noqa: BLE001 - closing a damaged bag may fail again; the data is read
             pass
-    return _assemble(target, decoders, payloads, stamps, warnings, truncated, ros1)
+    raw = _assemble(target, decoders, payloads, stamps, warnings, truncated, ros1)
+    if not_bytes:
+        raw.completeness = "corrupt"  # samples missing inside the kept range
+    return raw
 
 
 def _fmt(conn: Any, ros1: bool) -> str:
