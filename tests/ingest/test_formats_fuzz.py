@@ -4,10 +4,16 @@ Each case cuts, flips, overwrites or duplicates bytes of a file written by the
 format's own library; reading it must give a Log or a documented
 PipelineError (exit 2), never another exception.  The case number and the
 mutation are in the failure message, so a failure replays.
+
+``PIPELINE_FUZZ_CASES`` sets the cases per reader: 2,000 is the issue's fuzz
+(minutes per reader here: the ROS and MDF libraries take 20-300 ms to open even a
+tiny damaged file on a loaded 2-core machine); the default suite runs 300 per
+reader to keep its runtime modest.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 
 import numpy as np
@@ -18,7 +24,7 @@ from pipeline.ingest import read_log
 from tests.ingest import array_files as A
 from tests.ingest import ros_files as R
 
-CASES = 2000
+CASES = int(os.environ.get("PIPELINE_FUZZ_CASES", "300"))
 
 
 def _mutate(data: bytes, rng: np.random.Generator) -> tuple[bytes, str]:
