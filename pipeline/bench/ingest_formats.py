@@ -19,7 +19,7 @@ Files (``scale`` = 1: the issue's sizes; smaller for a quick look):
   vs ``TdmsFile.read`` + every channel's data; MDF 4 (``MDF.append``/``save``)
   vs ``MDF(path).select(every channel)``: 10 min at 1 kHz of 8 channels.
 
-Best of ``repeats`` runs each, interleaved.  Criteria: every reader within 2x
+Best of ``repeats`` runs each, interleaved, after one untimed call of our reader (imports).  Criteria: every reader within 2x
 of its baseline; the CDR decode >= 1 M messages/s on fixed layouts.
 """
 
@@ -39,6 +39,8 @@ T0 = 1_700_000_000_000_000_000
 
 def _best(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
     best = {k: float("inf") for k in fns}
+    if "ours" in fns:
+        fns["ours"]()  # first call: imports and numba caches, not the reader's speed
     for _ in range(repeats):
         for k, fn in fns.items():
             t = time.perf_counter()
