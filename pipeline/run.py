@@ -613,6 +613,13 @@ def _check_options(derivatives: str, valve_source: str, observers, ukf_max_sampl
         raise BadInputError(f"settle must be a finite number of seconds >= 0, got {settle!r}")
 
 
+def _source_bytes(src: Path) -> int:
+    """Size of the log read; a ROS 2 bag folder counts its files."""
+    if src.is_dir():
+        return sum(p.stat().st_size for p in src.iterdir() if p.is_file())
+    return src.stat().st_size
+
+
 def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str | os.PathLike | None = None,
             config: Any = None, criteria: Any = None, derivatives: str = "estimated",
             initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, partner: str | os.PathLike | None = None,
@@ -732,7 +739,7 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, *, params: str |
         "status": status,
         "status_text": "all evaluated criteria passed" if status == 0 else "at least one criterion failed",
         "source": {"file": str(src.resolve()), "name": src.name, "sha256": md.get("sha256"),
-                   "bytes": src.stat().st_size, "format": md.get("source_format")},
+                   "bytes": _source_bytes(src), "format": md.get("source_format")},
         "rig": rig_info,
         "experiment": {"name": md.get("experiment"), "kind": kind or None, "mode": md.get("mode"),
                        "figures": [f for f in str(md.get("figures", "")).split(",") if f],
