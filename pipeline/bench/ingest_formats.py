@@ -12,7 +12,8 @@ Files (``scale`` = 1: the issue's sizes; smaller for a quick look):
   ``Reader.messages()`` (its bulk read, no decoding) and rosbags'
   ``deserialize_cdr`` of every message (the library's decode).
 - a fixed-layout ROS 2 MCAP (``geometry_msgs/Vector3`` on two topics, 1.2 M
-  messages): messages/s of the bulk CDR decoder;
+  messages): messages/s of the whole MCAP read, and of the bulk CDR decoder alone on
+  600 k payloads in one buffer (beside rosbags' ``deserialize_cdr`` per message);
 - the JointState + FluidPressure bag as ``.db3`` and as a ROS 1 ``.bag``
   (1/5 of the duration): ours vs rosbags' ``messages()`` walk;
 - ``.mat`` v5 (``savemat``) vs ``scipy.io.loadmat``; TDMS (``TdmsWriter``)
@@ -132,6 +133,34 @@ def write_ros1_bag(path: Path, n: int) -> Path:
     return path
 
 
+def _decode_only(n: int):
+    """The CDR decoder alone (no container): ``n`` Vector3 payloads in one buffer, and a
+    function decoding them with RosTopicDecoder, and one deserializing them with rosbags."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from pipeline.ingest.mcap_decode import Batch
+    from pipeline.ingest.ros_decoder import RosTopicDecoder
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    vec = ts.types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+    k = np.arange(n, dtype=float)
+    payloads = _templated(ts, "geometry_msgs/msg/Vector3", vec, {"x": k, "y": 2 * k, "z": 3 * k}, n)
+    lens = np.full(n, len(payloads[0]), np.int64)
+    offs = np.arange(n, dtype=np.int64) * lens[0]
+    buf = np.frombuffer(b"".join(payloads), np.uint8)
+    stamps = T0 + np.arange(n, dtype=np.int64) * 1_000_000
+
+    def ours():
+        dec = RosTopicDecoder("/force", "geometry_msgs/msg/Vector3", ts, ros1=False)
+        dec.feed(Batch(buf, stamps, offs, lens))
+        return dec.finish(0)
+
+    def rosbags_each():
+        return [ts.deserialize_cdr(p, "geometry_msgs/msg/Vector3") for p in payloads[: max(1, n // 20)]]
+
+    return ours, rosbags_each
+
+
 def _array_files(workdir: Path, n: int) -> dict[str, Path]:
     import scipy.io
     from asammdf import MDF, Signal
@@ -225,11 +254,15 @@ def run_ingest_formats_benchmark(workdir: str | Path, scale: float = 1.0, repeat
     t = _best({"ours": lambda: read_mcap(mcap), "walk": lambda: _mcap_walk(mcap),
                "rosbags": lambda: _rosbags_walk(files["ros2_mcap"])}, repeats)
     row("ros2_mcap_joint_pressure", t["ours"], t["walk"], "mcap StreamReader record walk", 2 * n)
+    rows["ros2_mcap_joint_pressure"]["ratio_to_rosbags_walk"] = t["ours"] / t["rosbags"]
     rows["ros2_mcap_joint_pressure"]["rosbags_messages_walk_s"] = t["rosbags"]
     dec = _best({"rosbags_decode": lambda: _rosbags_decode(files["ros2_mcap"])}, 1)["rosbags_decode"]
     rows["ros2_mcap_joint_pressure"]["rosbags_deserialize_all_s"] = dec
     t = _best({"ours": lambda: read_mcap(fixed), "walk": lambda: _mcap_walk(fixed)}, repeats)
     row("ros2_mcap_fixed_layout", t["ours"], t["walk"], "mcap StreamReader record walk", 2 * n)
+    ours_decode, rosbags_each = _decode_only(n)
+    t = _best({"ours": ours_decode, "lib": rosbags_each}, repeats)
+    row("cdr_decode_fixed_layout", t["ours"], t["lib"] * 20, "rosbags deserialize_cdr per message (1/20 timed, x20)", n)
     t = _best({"ours": lambda: read_raw(files["ros2_db3"]), "walk": lambda: _rosbags_walk(files["ros2_db3"])}, repeats)
     row("ros2_db3", t["ours"], t["walk"], "rosbags Reader.messages() walk", 2 * n_small)
     t = _best({"ours": lambda: read_raw(files["ros1_bag"]), "walk": lambda: _rosbags_walk(files["ros1_bag"], True)}, repeats)
@@ -253,7 +286,8 @@ def run_ingest_formats_benchmark(workdir: str | Path, scale: float = 1.0, repeat
     row("mdf4", t["ours"], t["lib"], "MDF(path).select(every channel)")
     out["criteria"] = {
         "every_reader_within_2x": all(r["ratio"] <= 2.0 for r in rows.values()),
-        "cdr_fixed_layout_1M_msgs_per_s": rows["ros2_mcap_fixed_layout"]["messages_per_s"] >= 1e6,
+        "cdr_fixed_layout_1M_msgs_per_s": rows["cdr_decode_fixed_layout"]["messages_per_s"] >= 1e6,
+        "ros2_mcap_fixed_layout_1M_msgs_per_s": rows["ros2_mcap_fixed_layout"]["messages_per_s"] >= 1e6,
     }
     return out
 
