@@ -81,6 +81,7 @@ class RosTopicDecoder(TopicDecoder):
         self.paths_of: dict[str, str] = {}
         self.skipped_arrays: set[str] = set()
         self.zero_stamps = 0
+        self.time_error: DecodeError | None = None
         time_field = spec.time_field if spec is not None else AUTO
         self.time_field = time_field
         self.time_unit = spec.time_unit if spec is not None and spec.time_unit != AUTO else "s"
@@ -176,7 +177,13 @@ class RosTopicDecoder(TopicDecoder):
 
     def _emit(self, key: int, paths: list[str], strings: Mapping[str, str], log_ns: np.ndarray,
               values: dict[str, np.ndarray]) -> None:
-        ns = self._times(paths, log_ns, values)
+        if self.time_error is not None:
+            return
+        try:
+            ns = self._times(paths, log_ns, values)
+        except DecodeError as exc:  # a time_field the type does not have: raised by finish, with the file
+            self.time_error = exc
+            return
         time_paths = self._time_paths(paths)
         names = self.names.get(key)
         if names is None:
@@ -217,6 +224,8 @@ class RosTopicDecoder(TopicDecoder):
 
     # -------------------------------------------------------------- result
     def finish(self, origin_hint_ns: int) -> list[SourceOut]:
+        if self.time_error is not None:
+            raise self.time_error
         self._check_counts(origin_hint_ns)
         if self.zero_stamps:
             self.warnings.append(f"topic {self.topic!r}: {self.zero_stamps} messages have no header stamp (0); "

@@ -188,3 +188,11 @@ def test_the_shipped_ros2_example_config_reads_a_rosbags_bag(tmp_path):
     assert np.allclose(log.channel("pressure_b"), s["pb"], rtol=1e-12)  # kPa in rig_msgs/Chamber
     assert np.array_equal(log.channel("force"), s["force"])
     assert np.allclose(log.channel("valve_area"), s["area"] * 1e-6, rtol=1e-12)  # the config says mm**2
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_time_field_the_type_lacks_names_file_topic_and_fields(tmp_path, storage):
+    bag = R.write_ros2(tmp_path / "bag", 20, storage=storage)
+    cfg = _config(R.ROS_CONFIG + '\n[mcap.topics."/chamber_a"]\ntime_field = "stamp_us"\n')
+    with pytest.raises(DecodeError, match=r"bag.*'/chamber_a'.*'stamp_us' is not a field"):
+        read_log(bag, cfg)
