@@ -96,7 +96,7 @@ class Analysis:
             "verdict": self.verdict,
             **({"unchecked_reasons": unchecked_reasons(self.criteria)} if self.verdict == "unchecked" else {}),
             "source": {"file": str(src.resolve()), "name": src.name, "sha256": md.get("sha256"),
-                       "bytes": src.stat().st_size, "format": md.get("source_format")},
+                       "bytes": source_bytes(src), "format": md.get("source_format")},
             "rig": self.rig_info,
             "experiment": {"name": md.get("experiment"), "kind": self.kind or None, "mode": md.get("mode"),
                            "figures": [f for f in str(md.get("figures", "")).split(",") if f],
@@ -112,6 +112,13 @@ class Analysis:
             "outputs": outputs,
             "timings": timings,
         }
+
+
+def source_bytes(src: Path) -> int:
+    """Size of the log read; a ROS 2 bag folder counts its files."""
+    if src.is_dir():
+        return sum(p.stat().st_size for p in src.iterdir() if p.is_file())
+    return src.stat().st_size
 
 
 # ------------------------------------------------------------------------------------------- stages
