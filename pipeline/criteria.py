@@ -13,7 +13,8 @@ observer_error_band (energy, chemo.)    |error| <= 0.6 atm after convergence    
 convergence_time (2 Hz pneumatic sine)  <= 0.3 s (A), <= 0.2 s (B), 10% band         Ch. III Fig. 3-4
 observer_phase_delay                    lag vs measured <= +2 ms (pneu.), <= 0       Ch. III / IV; 2 ms ours
                                         (chemo.: "leads the filtered sensor")
-tracking_indistinguishable              |RMS_obs - RMS_sens| / RMS_sens <= 10%       Ch. III, Ch. IV
+tracking_indistinguishable              (RMS_obs - RMS_sens) / RMS_sens <= 10%     Ch. III, Ch. IV
+                                        (signed: the observer-fed run no worse; 'without any compromise')
 replay_agreement (Ch. II)               NRMSE <= 0.10                                "good agreement"; ours
 water_calibration_cd (Fig. 2-5)         |C_d,fit - 0.78| <= 5% of 0.78               Table 2-1; 5% ours
 sweep_bandwidth (Fig. 3-11)             |f_-3dB - 5 Hz| <= 1 Hz                      "about 5 Hz"; 1 Hz ours
@@ -269,14 +270,15 @@ def evaluate(metrics: Mapping[str, Any], context: Mapping[str, Any], config: Cri
         claim = "tracking with pressure observers indistinguishable from tracking with pressure sensors"
         src = "Ch. III sec. 6 / Ch. IV sec. 6"
         pair = metrics.get("pair")
-        if not pair or "relative_rms_difference" not in pair:
+        key = "signed_relative_rms_difference"  # scored as the text means it: the observer run no worse
+        if not pair or key not in pair:
             out.append(_entry("tracking_indistinguishable", claim, src, threshold=config.pair_tolerance,
                               reason=(pair or {}).get("reason", "no sensors/observer partner log")))
         else:
-            rel = pair["relative_rms_difference"]
+            rel = pair[key]
             out.append(_entry("tracking_indistinguishable", claim, src, value=rel if _finite(rel) else None,
                               threshold=config.pair_tolerance, passed=bool(_finite(rel) and rel <= config.pair_tolerance),
-                              partner=pair.get("partner_file")))
+                              partner=pair.get("partner_file"), better=pair.get("better")))
 
     # Ch. II replay -----------------------------------------------------------------------------
     replay = metrics.get("replay", {})

@@ -21,7 +21,7 @@ def _pneumatic_metrics(ea=(-0.8, 0.3), fa=(-0.5, 0.5)):
         "force_error": {ch: {"measured": _audit(fa[0] * ATM, fa[1] * ATM)} for ch in "ab"},
     }
     return {"observers": obs, "observers_skipped": {}, "tracking": {"rms_error": 1e-3},
-            "pair": {"relative_rms_difference": 0.05}}
+            "pair": {"relative_rms_difference": 0.05, "signed_relative_rms_difference": 0.05}}
 
 
 CTX_2HZ = {"rig_kind": "pneumatic", "kind": "pneumatic_servo", "settings": {"reference": "sine", "frequency": 2.0}}
@@ -77,6 +77,15 @@ def test_never_converged_fails_and_missing_data_skips_with_reason():
     assert fe["passed"] is None and fe["reason"] == "no acceleration channel"
     assert entries["tracking_indistinguishable"]["status"] == "skipped"
     assert exit_status([fe]) == 0
+
+
+def test_indistinguishable_is_scored_signed_observer_better_passes():
+    m = _pneumatic_metrics()
+    m["pair"] = {"relative_rms_difference": 0.22, "signed_relative_rms_difference": -0.22, "better": "observer"}
+    entry = _by_name(evaluate(m, CTX_2HZ, CriteriaConfig()))["tracking_indistinguishable"]
+    assert entry["passed"] is True and entry["better"] == "observer"
+    m["pair"] = {"relative_rms_difference": 0.22, "signed_relative_rms_difference": 0.22, "better": "sensors"}
+    assert _by_name(evaluate(m, CTX_2HZ, CriteriaConfig()))["tracking_indistinguishable"]["passed"] is False
 
 
 def test_truth_is_the_reference_when_nothing_was_measured():

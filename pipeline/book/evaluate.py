@@ -339,6 +339,10 @@ def value_text(claim: Claim, m: Measurement | None) -> str:
         return "not measured" if m.status == _NONE else "none"
     if m.status == _NONE:  # a value that tests nothing (untested_value): shown, but marked as not counted
         return f"{format_value(claim, m.value)} (not counted)"
+    if claim.metric[0].endswith("signed_relative_rms_difference") and isinstance(m.value, float):
+        # the direction of a sensors/observer pair: which run tracks better
+        better = "observer" if m.value < 0 else "sensor" if m.value > 0 else "neither"
+        return f"{format_value(claim, m.value)} ({better}-fed run better)"
     return format_value(claim, m.value)
 
 

@@ -12,8 +12,8 @@ One experiment = one closed-loop run at 1 kHz (Ch. IV sec. 3, 5, 6)::
        (25 Hz, 0.65 mm / 100 Hz dither on the reference, measured spool position)
     -> voice-coil force -> truth plant (:mod:`pipeline.emulate.chemofluidic_plant`).
 
-Start-up (choice).  Everything is at rest at t = 0: reservoir and chambers at
-atmospheric pressure, piston at the start of the reference, catalyst bed warm
+Start-up (choice).  Everything is at rest at t = 0: reservoir at
+atmospheric pressure, chambers pressurised (below), piston at the start of the reference, catalyst bed warm
 (see the effects).  The predictive controller pressurises the reservoir to
 :data:`RESERVOIR_SET_POINT` (1.3 MPa abs, 1.2 MPa gauge; the text gives no
 number, Fig. 4-3e only shows the rise and the regulation) from t = 0 while the
@@ -22,8 +22,10 @@ SMC holds the piston at x_m - A; tracking starts at :data:`TRACKING_START`
 sine references are x_d = x_m - A cos(2 pi f (t - t_s)) (from rest, the
 sine of the text shifted by a quarter period), the square wave starts with its
 first edge at t_s.  The energy observer runs from t = 0 starting at
-atmospheric pressure in both chambers (here the truth too starts there; the
-observer has to follow the chambers as they are pressurised).
+atmospheric pressure in both chambers while the chambers hold gas trapped by
+the closed-centre valve from an earlier run (A at
+:data:`INITIAL_CHAMBER_PRESSURE_A` = 475 kPa, B from the force balance), so its
+convergence from a wrong start is measured (the reservoir starts vented).
 
 The reservoir controller gets the reservoir transducer (30 Hz filter) and its
 rate through an analog differentiator (50 Hz roll-off, as the velocity
@@ -82,6 +84,7 @@ from pipeline.observe.energy import (
     chemofluidic_observer_constants,
     energy_step_chemofluidic,
 )
+from pipeline.physics.load import pneumatic_force
 from pipeline.physics.params import ChemofluidicRig, load_rig
 from pipeline.physics.valve import NOMINAL_SPOOL, area_to_spool, spool_to_area
 
@@ -107,8 +110,12 @@ SMC_GAINS = SlidingModeGains(lambda_=30.0, k=2.0e-7, phi=2.0)
 #: RK4 substeps per 1 ms sample, and spool steps per substep.
 N_SUBSTEPS = 20
 N_SPOOL_STEPS = 5
-#: Observer start in both chambers [Pa].
+#: Observer start in both chambers [Pa] (atmospheric, as Ch. III sec. 6).
 OBSERVER_INITIAL_PRESSURE = 101325.0
+#: Truth chamber A at t = 0 [Pa]: gas trapped by the closed-centre valve (0.5 mm overlap) from an earlier run
+#: while the reservoir vented; B from the force balance at rest.  The text gives no Ch. IV start; 475 kPa is
+#: Fig. 3-4a's, so the observer (at 101 kPa) has an initial error to converge from, as in Ch. III.
+INITIAL_CHAMBER_PRESSURE_A = 475e3
 PSI = 6894.757293168
 #: Transducers: (span [Pa], RMS noise [Pa]); 30 Hz filter, LSB = span / 2^14.
 CHAMBER_SENSOR = (1000 * PSI, 3000.0)
@@ -181,7 +188,8 @@ def _sine_exp(name, mode, figures, freq, seed, duration=10.0, formats=("mcap",))
         description=f"{freq:g} Hz sine, 15 mm about mid-stroke from t = {TRACKING_START:g} s, reservoir "
                     f"regulated at {RESERVOIR_SET_POINT / 1e6:g} MPa; SMC fed by the {mode}",
         settings={"reference": "sine", "frequency": freq, "amplitude": 0.015,
-                  "tracking_start": TRACKING_START, "reservoir_set_point": RESERVOIR_SET_POINT})
+                  "tracking_start": TRACKING_START, "reservoir_set_point": RESERVOIR_SET_POINT,
+                  "initial_chamber_pressure_a": INITIAL_CHAMBER_PRESSURE_A})
 
 
 def _square_exp(name, mode, figures, freq, seed, duration=10.0):
@@ -191,7 +199,8 @@ def _square_exp(name, mode, figures, freq, seed, duration=10.0):
         description=f"{freq:g} Hz square wave +/-15 mm about mid-stroke ({SQUARE_EDGE_TIME:g} s edges) from "
                     f"t = {TRACKING_START:g} s; SMC fed by the {mode}",
         settings={"reference": "square", "frequency": freq, "amplitude": 0.015, "edge_time": SQUARE_EDGE_TIME,
-                  "tracking_start": TRACKING_START, "reservoir_set_point": RESERVOIR_SET_POINT})
+                  "tracking_start": TRACKING_START, "reservoir_set_point": RESERVOIR_SET_POINT,
+                  "initial_chamber_pressure_a": INITIAL_CHAMBER_PRESSURE_A})
 
 
 EXPERIMENTS: list[Experiment] = [
@@ -362,8 +371,10 @@ def simulate(experiment: Experiment, effects: ChemofluidicTruthEffects | None = 
     va0, vb0 = cyl.dead_volume_a + cyl.area_a * x0, cyl.dead_volume_b + cyl.area_b * (cyl.stroke - x0)
     t_amb = c.ambient_temperature
     y[plant.JPR], y[plant.JMR], y[plant.JWR] = p_atm, p_atm * truth.volume / (c.gas_constant * t_amb), t_amb
-    y[plant.JPA], y[plant.JMA], y[plant.JWA] = p_atm, p_atm * va0 / (c.gas_constant * t_amb), t_amb
-    y[plant.JPB], y[plant.JMB], y[plant.JWB] = p_atm, p_atm * vb0 / (c.gas_constant * t_amb), t_amb
+    pa0 = float(st.get("initial_chamber_pressure_a", p_atm))
+    pb0 = (pneumatic_force(pa0, 0.0, p_atm, cyl) / cyl.area_b) if pa0 != p_atm else p_atm  # at rest
+    y[plant.JPA], y[plant.JMA], y[plant.JWA] = pa0, pa0 * va0 / (c.gas_constant * t_amb), t_amb
+    y[plant.JPB], y[plant.JMB], y[plant.JWB] = pb0, pb0 * vb0 / (c.gas_constant * t_amb), t_amb
     y[plant.JX], y[plant.JV], y[plant.JTB] = x0, 0.0, setup.bed_temperature
     tank_set = truth.propellant.tank_pressure
     ideal_spool = effects.spool_dynamics <= 0.0
@@ -373,8 +384,8 @@ def simulate(experiment: Experiment, effects: ChemofluidicTruthEffects | None = 
     # sensors
     pos_sensor = PositionSensor(dt, noise=20e-6, adc_span=0.15, rng=np.random.default_rng([seed, 1]))
     pos_sensor.reset(x0)
-    pa_sensor = _GaugeSensor(_pressure_sensor(CHAMBER_SENSOR, dt, np.random.default_rng([seed, 2])), p_atm, p_atm)
-    pb_sensor = _GaugeSensor(_pressure_sensor(CHAMBER_SENSOR, dt, np.random.default_rng([seed, 3])), p_atm, p_atm)
+    pa_sensor = _GaugeSensor(_pressure_sensor(CHAMBER_SENSOR, dt, np.random.default_rng([seed, 2])), p_atm, pa0)
+    pb_sensor = _GaugeSensor(_pressure_sensor(CHAMBER_SENSOR, dt, np.random.default_rng([seed, 3])), p_atm, pb0)
     pr_sensor = _GaugeSensor(_pressure_sensor(RESERVOIR_SENSOR, dt, np.random.default_rng([seed, 4])), p_atm, p_atm)
     tank_sensor = _GaugeSensor(_pressure_sensor(TANK_SENSOR, dt, np.random.default_rng([seed, 5])), p_atm,
                                tank_set)

@@ -40,7 +40,9 @@ Experiment choices where the text gives none: 30 mm amplitude about mid-stroke f
 sine and square (the text states 30 mm for Fig. 3-3 only); square edges as 0.2 s 7th-order
 smoothsteps; the Fig. 3-7 hand push as +30 N with 0.15 s raised-cosine ramps inside
 1.2-2.8 s and 5.2-6.5 s; the Fig. 3-11 sweep as a linear chirp 0.5 -> 10 Hz over 30 s at
-10 mm.  Durations 8 s (0.25 Hz: 10 s; sweep 30 s); the 13 runs take ~12 s CPU.
+10 mm (the valve never saturates) and at 30 mm (it saturates at the high frequencies, the
+mechanism the text names).  The Fig. 3-4 run (2 Hz) starts at rest with chamber A at the text's
+475 kPa (:data:`FIG_3_4_INITIAL_PRESSURE_A`), no pre-roll.  Durations 8 s (0.25 Hz: 10 s; sweep 30 s); the 13 runs take ~12 s CPU.
 """
 
 from __future__ import annotations
@@ -104,6 +106,9 @@ PRESSURE_SENSOR_LSB = 1.0e6 / 10.0 * 20.0 / 2**16
 #: Spool position feedback of the MPYE (analog 0..10 V over the +/-1 mm stroke): noise and LSB [m].
 SPOOL_SENSOR_NOISE = 2e-6
 SPOOL_SENSOR_LSB = 2e-3 / 2**16
+#: Chamber A at the start of the Fig. 3-4 run [Pa] (Ch. III sec. 6: "the actual pressure in the chamber was
+#: 475 kPa"); B from the force balance at rest.  The other runs start at the valve's null equilibrium.
+FIG_3_4_INITIAL_PRESSURE_A = 475e3
 #: Initial observer pressure in both chambers (Ch. III sec. 6: "set to atmosphere pressure (101 kPa)").
 OBSERVER_INITIAL_PRESSURE = 101325.0
 
@@ -269,7 +274,10 @@ DISTURBANCE_WINDOWS = ((1.2, 2.8), (5.2, 6.5))
 EXPERIMENTS: list[Experiment] = [
     _sine_exp("pneu_sine_0p5hz_sensors", "sensors", ("3-3",), 0.5, seed=301),
     _sine_exp("pneu_sine_0p5hz_observer", "observer", (), 0.5, seed=302),
-    _sine_exp("pneu_sine_2hz_sensors", "sensors", ("3-4",), 2.0, seed=303),
+    _sine_exp("pneu_sine_2hz_sensors", "sensors", ("3-4",), 2.0, seed=303,
+              extra={"initial_pressure_a": FIG_3_4_INITIAL_PRESSURE_A},
+              desc="2 Hz sine, 30 mm about mid-stroke, SMC fed by the sensors; the truth starts at rest with "
+                   "chamber A at 475 kPa (Fig. 3-4a), B from the force balance, the observer at 101 kPa"),
     _sine_exp("pneu_sine_3hz_sensors", "sensors", ("3-5",), 3.0, seed=304),
     _square_exp("pneu_square_1hz_sensors", "sensors", ("3-6",), 1.0, seed=305),
     _sine_exp("pneu_sine_2hz_disturbance_sensors", "sensors", ("3-7",), 2.0, seed=306,
@@ -283,6 +291,12 @@ EXPERIMENTS: list[Experiment] = [
     _sine_exp("pneu_sine_2p5hz_observer", "observer", ("3-9",), 2.5, seed=310),
     _square_exp("pneu_square_0p5hz_sensors", "sensors", ("3-10",), 0.5, seed=311),
     _square_exp("pneu_square_0p5hz_observer", "observer", ("3-10",), 0.5, seed=312),
+    Experiment(
+        name="pneu_sweep_30mm_observer", rig="festo_slt20", kind="pneumatic_servo", mode="observer",
+        figures=("3-11",), duration=30.0, seed=314,
+        description="linear sine sweep 0.5 -> 10 Hz in 30 s, 30 mm about mid-stroke (the amplitude of "
+                    "Fig. 3-3; the valve saturates at the high frequencies), SMC fed by the observer",
+        settings={"reference": "sweep", "amplitude": 0.030, "frequency_start": 0.5, "frequency_end": 10.0}),
     Experiment(
         name="pneu_sweep_observer", rig="festo_slt20", kind="pneumatic_servo", mode="observer",
         figures=("3-11",), duration=30.0, seed=313,
@@ -336,6 +350,12 @@ def simulate(experiment: Experiment, effects: PneumaticTruthEffects | None = Non
     spool_rng = np.random.default_rng([seed, 4])
 
     pa0, pb0, s0 = static_equilibrium(params, x_start)
+    if st.get("initial_pressure_a") is not None:
+        # the text's initial state (Fig. 3-4a: chamber A at 475 kPa when the observer starts at 101 kPa):
+        # start there at rest, B from the force balance, no pre-roll (it would settle to the null pressures)
+        pa0 = float(st["initial_pressure_a"])
+        pb0 = pneumatic_force(pa0, 0.0, params.atmospheric_pressure, params.cylinder) / params.cylinder.area_b
+        n_pre = 0
     plant = TruthPlant(params, initial_state(x_start, pa0, pb0, params, spool=s0), dt, n_sub)
     pos_sensor.reset(x_start)
     pa_sensor.reset(pa0)

@@ -16,9 +16,15 @@ Definitions (``docs/SUMMARY_SCHEMA.md`` repeats them):
   (-180, 180] degrees (negative: the position lags the reference), also as a
   time lag -phase / (360 f).  For a square wave this is the fundamental.
 - Pair comparison (:func:`compare_pair`): a sensors run and an observer run of
-  the same experiment are "indistinguishable" (Ch. III, Ch. IV) when their RMS
-  tracking errors are within ``tolerance`` (10%) of each other, measured
-  relative to the sensors run: |RMS_obs - RMS_sens| / RMS_sens <= 0.10.
+  the same experiment.  The signed difference d = (RMS_obs - RMS_sens) / RMS_sens
+  says which run tracks better (d < 0: the observer-fed run; ``better``).
+  "Indistinguishable" is scored as the text means it: the observers replace
+  the sensors "without any compromise on the quality of servo tracking"
+  (Ch. IV sec. 7; Ch. III sec. 7 "no performance tradeoffs"), i.e. the
+  observer-fed run is not worse by more than ``tolerance`` (10%): d <= 0.10
+  (``indistinguishable``).  An observer-fed run that tracks better is no
+  compromise.  The symmetric |d| <= 0.10 is kept as ``alike`` (Figs. 3-9,
+  3-10, 4-6 "alike for both").
 - Frequency response (:func:`frequency_response`): H(f) = P_xy / P_xx
   (Welch cross/auto spectra of desired x and actual y, Hann windows of
   ``segment`` s (default 4 s, 0.25 Hz resolution), 50% overlap), kept where
@@ -110,16 +116,21 @@ def tracking_metrics(time, desired, actual, *, frequency: float | None = None, s
 
 
 def compare_pair(sensors: dict[str, Any], observer: dict[str, Any], tolerance: float = PAIR_TOLERANCE) -> dict[str, Any]:
-    """Difference of two :func:`tracking_metrics` results (sensors run, observer run) and the 10% verdict."""
+    """Difference of two :func:`tracking_metrics` results (sensors run, observer run) and the 10% verdicts."""
     rs, ro = sensors.get("rms_error", math.nan), observer.get("rms_error", math.nan)
-    rel = abs(ro - rs) / rs if rs and math.isfinite(rs) and math.isfinite(ro) else math.nan
+    signed = (ro - rs) / rs if rs and math.isfinite(rs) and math.isfinite(ro) else math.nan
+    rel = abs(signed)
+    better = ("observer" if signed < 0.0 else "sensors" if signed > 0.0 else "equal") if math.isfinite(signed) \
+        else None
     out: dict[str, Any] = {
         "rms_error_sensors": rs, "rms_error_observer": ro,
         "rms_difference": ro - rs, "relative_rms_difference": rel,
+        "signed_relative_rms_difference": signed, "better": better,
         "max_error_sensors": sensors.get("max_error", math.nan),
         "max_error_observer": observer.get("max_error", math.nan),
         "tolerance": float(tolerance),
-        "indistinguishable": bool(math.isfinite(rel) and rel <= tolerance),
+        "indistinguishable": bool(math.isfinite(signed) and signed <= tolerance),
+        "alike": bool(math.isfinite(rel) and rel <= tolerance),
     }
     es, eo = sensors.get("excitation"), observer.get("excitation")
     if es and eo and "amplitude_ratio" in es and "amplitude_ratio" in eo:

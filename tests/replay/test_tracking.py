@@ -57,6 +57,18 @@ def test_pair_verdict_at_the_10_percent_line():
     assert not compare_pair({"rms_error": float("nan")}, {"rms_error": 1e-3})["indistinguishable"]
 
 
+def test_pair_direction_and_the_texts_reading():
+    """An observer-fed run that tracks 22 % better is no compromise (indistinguishable) but not 'alike'."""
+    sensors = {"rms_error": 1.0e-3}
+    better = compare_pair(sensors, {"rms_error": 0.78e-3})
+    assert better["better"] == "observer"
+    assert better["signed_relative_rms_difference"] == pytest.approx(-0.22)
+    assert better["indistinguishable"] and not better["alike"]
+    worse = compare_pair(sensors, {"rms_error": 1.22e-3})
+    assert worse["better"] == "sensors" and not worse["indistinguishable"] and not worse["alike"]
+    assert compare_pair(sensors, {"rms_error": 0.95e-3})["alike"]
+
+
 def test_partner_naming(tmp_path):
     assert partner_experiment("pneu_sine_2p5hz_sensors") == "pneu_sine_2p5hz_observer"
     assert partner_experiment("chemo_square_0p5hz_observer") == "chemo_square_0p5hz_sensors"

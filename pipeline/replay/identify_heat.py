@@ -1,0 +1,161 @@
+"""Identify the wall heat-transfer coefficient h of our Ch. II model from vessel / held-cylinder runs.
+
+h of :mod:`pipeline.replay.wall_heat` (Q = h A_w (T - T_w)) minimises the summed squared NRMSE of the
+replayed against the measured pressure over one or more runs of one rig (bounded scalar search on
+log h, scipy ``minimize_scalar``; the replay is ~20 ms per 10 s run).  The dissertation's eq. (44)
+replay is reported beside it on the same runs.  ``write_wall_heat`` writes the result as TOML
+(value, unit, source: the logs and their sha256), read back by :func:`read_wall_heat`.
+
+Used by ``python -m pipeline identify LOG --wall-heat [--with LOG ...] -o FILE`` (docs/IDENTIFICATION.md).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from pipeline.errors import BadInputError
+from pipeline.log import Log
+from pipeline.logformat.atomic import atomic_output
+from pipeline.observe.offline import hold_missing
+from pipeline.physics.params import ChemofluidicRig
+from pipeline.replay.models import SINGLE_VOLUME_KINDS, prediction_metrics, replay_single_volume
+from pipeline.replay.wall_heat import WallHeatModel, replay_single_volume_wall
+
+__all__ = ["SingleVolumeRun", "WallHeatFit", "single_volume_run", "fit_wall_heat", "write_wall_heat",
+           "read_wall_heat", "H_BOUNDS"]
+
+#: Search interval of h [W/(m^2 K)] (natural to forced convection of a gas in a closed volume).
+H_BOUNDS = (1e-3, 1e3)
+
+
+@dataclass(frozen=True)
+class SingleVolumeRun:
+    """The inputs and measured pressure of one Ch. II run, as the replays take them."""
+
+    name: str
+    time: np.ndarray
+    inlet: np.ndarray
+    tank: np.ndarray
+    measured: np.ndarray
+    volume: np.ndarray | None
+    volume_rate: np.ndarray | None
+    exhaust: np.ndarray | None
+    initial_pressure: float
+    fixed_vessel: bool
+    sha256: str = ""
+
+
+def single_volume_run(log: Log, rig: ChemofluidicRig, name: str = "") -> SingleVolumeRun:
+    """The replay inputs of a Ch. II log (the same reading as :func:`pipeline.replay.models.replay_log`)."""
+    kind = str(log.metadata.get("kind", ""))
+    if kind not in SINGLE_VOLUME_KINDS:
+        raise BadInputError(f"{name or 'log'}: kind {kind!r} is not a Ch. II single-volume run {SINGLE_VOLUME_KINDS}")
+    target = "pressure_vessel" if kind == "fixed_vessel" else "pressure_a"
+    missing = [c for c in ("inlet_valve", "pressure_tank", target) if not log.has(c)]
+    if kind != "fixed_vessel" and not log.has("position"):
+        missing.append("position")
+    if missing:
+        raise BadInputError(f"{name or 'log'}: missing channel(s) {missing} for the wall-heat identification")
+    t = log.time
+    volume = volume_rate = None
+    if kind != "fixed_vessel":
+        cyl = rig.cylinder
+        x = np.clip(hold_missing(log.channel("position")), 0.0, cyl.stroke)
+        volume = cyl.dead_volume_a + cyl.area_a * x
+        if kind == "variable_stroke":
+            v = hold_missing(log.channel("condition/velocity")) if log.has("condition/velocity") else np.gradient(x, t)
+            volume_rate = cyl.area_a * v
+        else:
+            volume = np.full(t.size, float(np.median(volume)))
+    measured = log.channel(target)
+    ok = np.flatnonzero(np.isfinite(measured))
+    if ok.size == 0:
+        raise BadInputError(f"{name or 'log'}: {target} has no finite sample")
+    exhaust = hold_missing(log.channel("exhaust_valve")) if log.has("exhaust_valve") else None
+    return SingleVolumeRun(name, t, hold_missing(log.channel("inlet_valve")), hold_missing(log.channel("pressure_tank")),
+                           measured, volume, volume_rate, exhaust, float(measured[ok[0]]), kind == "fixed_vessel",
+                           str(log.metadata.get("sha256", "")))
+
+
+def _replay(run: SingleVolumeRun, rig: ChemofluidicRig, h: float) -> np.ndarray:
+    return replay_single_volume_wall(run.time, run.inlet, run.tank, rig, WallHeatModel(h), volume=run.volume,
+                                     volume_rate=run.volume_rate, exhaust_valve=run.exhaust,
+                                     initial_pressure=run.initial_pressure, fixed_vessel=run.fixed_vessel)["pressure"]
+
+
+@dataclass
+class WallHeatFit:
+    """The identified h and, per run, NRMSE of our model at h and of the dissertation's eq. (44) replay."""
+
+    heat_transfer_coefficient: float
+    runs: dict[str, dict[str, float]] = field(default_factory=dict)
+    sources: dict[str, str] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"heat_transfer_coefficient": self.heat_transfer_coefficient, "runs": self.runs}
+
+
+def fit_wall_heat(runs: Sequence[SingleVolumeRun], rig: ChemofluidicRig, bounds=H_BOUNDS) -> WallHeatFit:
+    """h minimising sum_runs NRMSE^2 of our model (module docstring), with both models' NRMSE per run."""
+    from scipy.optimize import minimize_scalar
+
+    if not runs:
+        raise BadInputError("wall-heat identification needs at least one run")
+
+    def cost(log_h: float) -> float:
+        total = 0.0
+        for r in runs:
+            nrmse = prediction_metrics(_replay(r, rig, 10.0 ** log_h), r.measured)["nrmse"]
+            total += nrmse * nrmse if math.isfinite(nrmse) else 1e6
+        return total
+
+    lo, hi = (math.log10(b) for b in bounds)
+    # coarse grid first (the cost is not convex over six decades), then a bounded Brent search around its best
+    grid = np.linspace(lo, hi, 25)
+    costs = [cost(g) for g in grid]
+    i = int(np.argmin(costs))
+    a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+    best = minimize_scalar(cost, bounds=(a, b), method="bounded", options={"xatol": 1e-5})
+    h = float(10.0 ** best.x)
+    fit = WallHeatFit(h)
+    for r in runs:
+        ours = prediction_metrics(_replay(r, rig, h), r.measured)
+        p44, _ = replay_single_volume(r.time, r.inlet, r.tank, rig, volume=r.volume, volume_rate=r.volume_rate,
+                                      exhaust_valve=r.exhaust, initial_pressure=r.initial_pressure)
+        theirs = prediction_metrics(p44, r.measured)
+        fit.runs[r.name] = {"nrmse_wall_heat": ours["nrmse"], "nrmse_eq44": theirs["nrmse"]}
+        fit.sources[r.name] = r.sha256
+    return fit
+
+
+def write_wall_heat(fit: WallHeatFit, path: str | Path, rig_name: str) -> Path:
+    """Write the fit as TOML (atomic): ``[wall_heat] heat_transfer_coefficient = {value, unit, source}``."""
+    path = Path(path)
+    runs = ", ".join(f"{k} (sha256 {v[:12]})" for k, v in fit.sources.items())
+    lines = ["# Wall heat-transfer coefficient of the area-scaled model (pipeline.replay.wall_heat),",
+             "# written by `python -m pipeline identify --wall-heat`.",
+             f'rig = "{rig_name}"', "", "[wall_heat]",
+             f'heat_transfer_coefficient = {{ value = {fit.heat_transfer_coefficient!r}, unit = "W/(m^2*K)", '
+             f'source = "identified: least squares on {runs}" }}', "", "[wall_heat.nrmse]"]
+    for name, row in fit.runs.items():
+        lines.append(f'"{name}" = {{ wall_heat = {row["nrmse_wall_heat"]!r}, eq44 = {row["nrmse_eq44"]!r} }}')
+    with atomic_output(path) as stream:
+        stream.write(("\n".join(lines) + "\n").encode("utf-8"))
+    return path
+
+
+def read_wall_heat(path: str | Path) -> WallHeatModel:
+    """The :class:`WallHeatModel` of a file written by :func:`write_wall_heat`."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        value = float(data["wall_heat"]["heat_transfer_coefficient"]["value"])
+    except (OSError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise BadInputError(f"{path}: not a wall-heat file ({exc})") from exc
+    return WallHeatModel(value)
