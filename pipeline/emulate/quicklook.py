@@ -49,9 +49,9 @@ def observer_error_after_convergence(time, estimate, truth, band: float = 0.1 * 
             "max_positive_error": float(np.max(e)), "max_negative_error": float(np.min(e))}
 
 
-def quicklook(log: Log, settle: float = 1.0) -> dict[str, float]:
+def quicklook(log: Log, settle: float = 1.0) -> dict[str, float | None]:
     """Quick-look metrics of one emulated log (SI units; empty for channels it lacks)."""
-    out: dict[str, float] = {}
+    out: dict[str, float | None] = {}
     t = log.time
     if log.has("position_desired") and log.has("truth/position"):
         sel = t >= t[0] + settle
@@ -62,7 +62,8 @@ def quicklook(log: Log, settle: float = 1.0) -> dict[str, float]:
         est, tru = f"estimate/pressure_{ch}", f"truth/pressure_{ch}"
         if log.has(est) and log.has(tru):
             m = observer_error_after_convergence(t, log.channel(est), log.channel(tru))
-            out.update({f"observer_{k}_{ch}": v for k, v in m.items()})
+            # never converged: None (JSON null in the manifest), not NaN
+            out.update({f"observer_{k}_{ch}": (v if np.isfinite(v) else None) for k, v in m.items()})
     if log.has("pressure_reservoir_desired") and log.has("truth/pressure_reservoir"):
         pr, pd = log.channel("truth/pressure_reservoir"), log.channel("pressure_reservoir_desired")
         reached = np.flatnonzero(pr >= 0.95 * pd)

@@ -65,9 +65,9 @@ def test_index_and_pages_written(book):
     assert result.index == out / "index.html" and result.index.is_file()
     assert sorted(result.pages) == sorted(FAMILIES)
     assert all(p.is_file() for p in result.pages.values())
-    assert sorted(result.runs) == ["ch2_water_calibration", "pneu_sweep_observer"]
+    assert sorted(result.runs) == ["ch2_water_calibration", "pneu_sweep_30mm_observer", "pneu_sweep_observer"]
     assert all(r.error is None for r in result.runs.values())
-    assert [a[0] for a in seen].count("run") == 2 and [a[0] for a in seen].count("page") == 2
+    assert [a[0] for a in seen].count("run") == 3 and [a[0] for a in seen].count("page") == 2
     assert not list(out.glob(".tmp-*")), "temporary build folder left behind"
     verdicts = {f.family.id: f.verdict for f in result.families}
     assert verdicts == {"2-5": REPRODUCED, "3-11": NOT_REPRODUCED}

@@ -53,8 +53,9 @@ def test_manifest_lists_every_experiment_with_existing_files():
 
 
 def test_datasets_folder_is_small():
+    # 50 MB before the second (30 mm) Fig. 3-11 sweep, a 30 s log of ~4 MB (issue 13)
     total = sum(p.stat().st_size for p in SHIPPED.iterdir() if p.is_file())
-    assert total < 50e6
+    assert total < 56e6
 
 
 def _fastest(kind_prefixes):
