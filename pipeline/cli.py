@@ -139,6 +139,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
+    if getattr(args, "wall_heat", False):
+        from pipeline.replay.identify_heat import identify_wall_heat_to_file
+
+        return identify_wall_heat_to_file([args.log, *(args.also or [])], args.output, args.rig)
     from pipeline.replay.identify import identify_to_file
 
     what = tuple(args.what) if args.what else None
@@ -262,6 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
     ide.add_argument("-o", "--output", required=True, help="parameter file to write (TOML)")
     ide.add_argument("--rig", help="base rig name or file (default: the log's rig)")
     ide.add_argument("--what", nargs="*", help="parameters to fit (default: all the data support)")
+    ide.add_argument("--wall-heat", action="store_true",
+                     help="Ch. II runs: fit h of the area-scaled wall heat model (docs/IDENTIFICATION.md)")
+    ide.add_argument("--also", nargs="*", metavar="LOG", help="--wall-heat: more runs of the same rig, fitted jointly")
     ide.set_defaults(func=_cmd_identify)
 
     bat = sub.add_parser("batch", help="every log under folders/files through `run`, in parallel, incremental",

@@ -99,6 +99,8 @@ _REPLAY = (
     ("replay/pressure_vessel", "Pa", "fixed-vessel pressure predicted by the plant model"),
     ("replay/pressure_reservoir", "Pa", "reservoir pressure predicted by the plant model"),
     ("replay/mass_flow_inlet", "kg/s", "inlet mass flow predicted by eq. (4)/(7)"),
+    ("replay/wall_heat/pressure_a", "Pa", "Ch. II chamber A pressure by our area-scaled wall heat model (identified h)"),
+    ("replay/wall_heat/pressure_vessel", "Pa", "Ch. II vessel pressure by our area-scaled wall heat model (identified h)"),
 )
 _GROUPS = ("truth", "estimate", "condition", "observer", "replay")
 

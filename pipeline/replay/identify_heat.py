@@ -28,7 +28,7 @@ from pipeline.replay.models import SINGLE_VOLUME_KINDS, prediction_metrics, repl
 from pipeline.replay.wall_heat import WallHeatModel, replay_single_volume_wall
 
 __all__ = ["SingleVolumeRun", "WallHeatFit", "single_volume_run", "fit_wall_heat", "write_wall_heat",
-           "read_wall_heat", "H_BOUNDS"]
+           "read_wall_heat", "identify_wall_heat_to_file", "H_BOUNDS"]
 
 #: Search interval of h [W/(m^2 K)] (natural to forced convection of a gas in a closed volume).
 H_BOUNDS = (1e-3, 1e3)
@@ -159,3 +159,25 @@ def read_wall_heat(path: str | Path) -> WallHeatModel:
     except (OSError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as exc:
         raise BadInputError(f"{path}: not a wall-heat file ({exc})") from exc
     return WallHeatModel(value)
+
+
+def identify_wall_heat_to_file(logs: Sequence[str | Path], output: str | Path, rig_name: str | None = None) -> int:
+    """``identify --wall-heat``: read the logs, fit h jointly, print both models' NRMSE per run, write ``output``."""
+    from pipeline.ingest import read_log
+    from pipeline.physics.params import load_rig
+
+    read = [(Path(p), read_log(p)) for p in logs]
+    names = {str(log.metadata.get("rig", "")) for _, log in read}
+    rig_id = rig_name or (names.pop() if len(names) == 1 else None)
+    if not rig_id:
+        raise BadInputError(f"logs of several rigs {sorted(names)}: fit one rig at a time or pass --rig")
+    rig = load_rig(rig_id)
+    if not isinstance(rig, ChemofluidicRig):
+        raise BadInputError(f"--wall-heat needs a chemofluidic Ch. II rig, got {rig_id!r}")
+    fit = fit_wall_heat([single_volume_run(log, rig, path.stem) for path, log in read], rig)
+    print(f"h = {fit.heat_transfer_coefficient:.4g} W/(m^2 K)  (area-scaled wall heat, rig {rig.name})")
+    for name, row in fit.runs.items():
+        print(f"  {name:32s} NRMSE ours {row['nrmse_wall_heat']:.3f}   eq. (44) {row['nrmse_eq44']:.3f}")
+    path = write_wall_heat(fit, output, rig.name)
+    print(f"wrote {path}")
+    return 0

@@ -397,6 +397,7 @@ def replay_log(log: Log, rig: PneumaticRig | ChemofluidicRig, *, kind: str | Non
                 "truth": prediction_metrics(mdot, log.channel("truth/mass_flow_inlet")),
                 "truth_channel": "truth/mass_flow_inlet"}
         result.metrics["initial_pressure"] = p0
+        _replay_wall_heat(result, log, rig, kind, target, volume, volume_rate, exhaust, p0)
         return result
     if kind in SERVO_KINDS:
         inputs = observer_inputs(log, rig, derivatives, valve_source)
@@ -431,3 +432,31 @@ def replay_log(log: Log, rig: PneumaticRig | ChemofluidicRig, *, kind: str | Non
     result.skipped["replay"] = f"no replay model for kind {kind!r}" if kind else "log metadata has no 'kind'"
     return result
 
+
+
+def _replay_wall_heat(result: ReplayResult, log: Log, rig: ChemofluidicRig, kind: str, target: str, volume,
+                      volume_rate, exhaust, p0: float) -> None:
+    """Ours beside the dissertation's: the area-scaled wall heat model (:mod:`pipeline.replay.wall_heat`).
+
+    Runs when an identified h exists for the rig (``pipeline/replay/wall_heat_<rig>.toml``, written by
+    ``python -m pipeline identify --wall-heat``); its channel is ``replay/wall_heat/<target>``.
+    """
+    from pathlib import Path
+
+    from pipeline.replay.identify_heat import read_wall_heat
+    from pipeline.replay.wall_heat import replay_single_volume_wall
+
+    path = Path(__file__).with_name(f"wall_heat_{rig.name}.toml")
+    if not path.is_file():
+        result.skipped["wall_heat"] = f"no identified wall heat-transfer coefficient for rig {rig.name!r} ({path.name})"
+        return
+    model = read_wall_heat(path)
+    out = replay_single_volume_wall(log.time, _held(log.channel("inlet_valve")), _held(log.channel("pressure_tank")),
+                                    rig, model, volume=volume, volume_rate=volume_rate, exhaust_valve=exhaust,
+                                    initial_pressure=p0, fixed_vessel=kind == "fixed_vessel")
+    name = f"replay/wall_heat/{target}"
+    result.channels[name] = out["pressure"]
+    _compare(result, log, name, target, "truth/" + target)
+    if name in result.metrics:
+        result.metrics[name].update(model="area-scaled wall heat Q = h A_w (T - T_w) (ours)",
+                                    heat_transfer_coefficient=model.heat_transfer_coefficient, source=path.name)
