@@ -74,7 +74,7 @@ def test_vessel_1s_not_reproduced_and_other_openings_not_measured(summaries, fam
 
 def test_sweep_without_crossing_is_a_failed_claim(summaries, families):
     result = evaluate_family(families["3-11"], summaries)
-    (m,) = result.claims[0].measurements
+    (m,) = [x for x in result.claims[0].measurements if x.run == "pneu_sweep_observer"]
     assert m.value is None and m.status == "not reproduced"
     assert m.detail == summaries["pneu_sweep_observer"]["metrics"]["frequency_response"]["bandwidth_above"]
     assert result.verdict == NOT_REPRODUCED

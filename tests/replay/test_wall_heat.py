@@ -96,3 +96,20 @@ def test_identification_recovers_a_planted_h_within_5_percent(tmp_path):
         assert row["nrmse_wall_heat"] < row["nrmse_eq44"]
     path = write_wall_heat(fit, tmp_path / "h.toml", "ch2_vessel")
     assert read_wall_heat(path).heat_transfer_coefficient == pytest.approx(fit.heat_transfer_coefficient)
+
+
+def test_replay_log_runs_ours_beside_eq44_on_a_shipped_vessel_run():
+    """The packaged identified h (identify --wall-heat on the shipped vessel runs) replays the cyclic run,
+    which was not in the fit, better than eq. (44)."""
+    from pathlib import Path
+
+    from pipeline.ingest import read_log
+    from pipeline.replay.models import replay_log
+
+    log = read_log(Path(__file__).parents[2] / "datasets" / "ch2_vessel_cyclic_1s.mcap")
+    result = replay_log(log, RIG)
+    ours = result.metrics["replay/wall_heat/pressure_vessel"]
+    assert "replay/wall_heat/pressure_vessel" in result.channels
+    assert ours["heat_transfer_coefficient"] > 0.0
+    assert ours["measured"]["nrmse"] < result.metrics["replay/pressure_vessel"]["measured"]["nrmse"]
+    assert ours["measured"]["nrmse"] < 0.10
