@@ -139,4 +139,4 @@ def test_catalogue_entries_are_well_formed():
         assert e.name.startswith("pneu_") and e.name.endswith(e.mode)
     disturbed = EXPERIMENTS["pneu_sine_2hz_disturbance_sensors"]
     assert disturbed.duration >= 7.0
-    assert sum(e.duration for e in pn.EXPERIMENTS) < 150.0
+    assert sum(e.duration for e in pn.EXPERIMENTS) < 165.0  # 150 before the 30 s, 30 mm sweep (issue 13)
