@@ -109,3 +109,16 @@ def test_run_bad_input_exit_2(tmp_path, capsys):
     assert main(["run", str(bad), "-o", str(tmp_path / "out")]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert "line 3" in err and err.count("\n") == 1
+
+
+def test_identify_wall_heat_writes_a_file_read_back(tmp_path, capsys):
+    from pathlib import Path
+
+    from pipeline.replay.identify_heat import read_wall_heat
+
+    log = Path(__file__).parents[1] / "datasets" / "ch2_vessel_open_2s.mcap"
+    out = tmp_path / "h.toml"
+    assert main(["identify", str(log), "--wall-heat", "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "NRMSE ours" in text and "eq. (44)" in text
+    assert 0.1 < read_wall_heat(out).heat_transfer_coefficient < 10.0
