@@ -1,6 +1,6 @@
 """The report stage: a run folder (summary.json + derived.parquet) in, one self-contained HTML page out.
 
-- :mod:`pipeline.report.render`: notebook templates (``notebooks/``) executed with nbclient, exported with
+- :mod:`pipeline.report.render`: notebook templates (``report/notebooks/``, package data) executed with nbclient, exported with
   nbconvert's HTML exporter through an offline template;
 - :mod:`pipeline.report.figures`: matplotlib figures of a run, display-only min/max envelopes;
 - :mod:`pipeline.report.tables`: header, criteria, key-metric and parameter tables from ``summary.json``.

@@ -9,7 +9,7 @@ from typing import Any
 
 import pandas as pd
 
-#: Cell texts that get a colour class (see notebooks/templates/offline/index.html.j2).
+#: Cell texts that get a colour class (see report/notebooks/templates/offline/index.html.j2).
 VERDICT_CLASSES = {"PASS": "pass", "FAIL": "fail", "skipped": "skip", "SKIP": "skip",
                    "REPRODUCED": "pass", "NOT REPRODUCED": "fail", "PARTLY": "skip"}
 

@@ -1,11 +1,11 @@
 """Notebook templates executed with nbclient and exported to one self-contained HTML file.
 
-A report is a parameterised notebook in the repository's ``notebooks/`` folder (``run_report.ipynb`` for one
+A report is a parameterised notebook in the package's ``report/notebooks/`` folder (``run_report.ipynb`` for one
 run; the figure book may use others).  :func:`render_notebook` injects the parameters as a code cell after the
 cell tagged ``parameters`` (the papermill convention, so a template also runs by hand in Jupyter), executes the
 notebook in a fresh kernel with :class:`nbclient.NotebookClient`, and exports it with nbconvert's
 :class:`~nbconvert.HTMLExporter` with the input cells hidden, through our ``offline`` template
-(``notebooks/templates/offline``: the stock lab template minus require.js, MathJax, mermaid and the widget
+(``report/notebooks/templates/offline``: the stock lab template minus require.js, MathJax, mermaid and the widget
 manager, which it would fetch from CDNs).  Figures are PNG outputs, which the exporter embeds as ``data:`` URIs,
 so the page opens with no network.  The HTML is written atomically.
 """
@@ -27,9 +27,9 @@ from pipeline.report.errors import ReportError, TemplateNotFoundError
 #: The per-run report template and the file it becomes.
 RUN_TEMPLATE = "run_report.ipynb"
 REPORT_NAME = "report.html"
-#: nbconvert template folder (under notebooks/templates) that loads nothing from the network.
+#: nbconvert template folder (under notebooks_dir()/templates) that loads nothing from the network.
 OFFLINE_TEMPLATE = "offline"
-#: Environment variable naming another notebooks folder (e.g. for a non-editable install).
+#: Environment variable naming another notebooks folder (same layout: run_report.ipynb, templates/offline).
 NOTEBOOKS_ENV = "PIPELINE_NOTEBOOKS"
 #: Id of the injected parameters cell (fixed, so that the same inputs give the same HTML).
 INJECTED_CELL_ID = "injected-parameters"
@@ -41,11 +41,12 @@ def _package_root() -> Path:
 
 
 def notebooks_dir() -> Path:
-    """The folder holding the notebook templates: ``$PIPELINE_NOTEBOOKS`` or the repository's ``notebooks/``."""
+    """The folder holding the notebook templates: ``$PIPELINE_NOTEBOOKS`` or the package's own
+    ``pipeline/report/notebooks/`` (package data: a built wheel carries it)."""
     env = os.environ.get(NOTEBOOKS_ENV)
     if env:
         return Path(env)
-    return _package_root() / "notebooks"
+    return Path(__file__).resolve().parent / "notebooks"
 
 
 def notebook_path(name: str) -> Path:
@@ -53,8 +54,8 @@ def notebook_path(name: str) -> Path:
     path = notebooks_dir() / name
     if not path.is_file():
         raise TemplateNotFoundError(
-            f"report template {path} not found: the package reads its notebook templates from the repository's "
-            f"notebooks/ folder (install with `pip install -e .` from a clone) or from ${NOTEBOOKS_ENV}")
+            f"report template {path} not found: the package reads its notebook templates from "
+            f"pipeline/report/notebooks/ (package data) or from ${NOTEBOOKS_ENV}")
     return path
 
 
@@ -205,7 +206,7 @@ def render_notebook(template: Path, parameters: Mapping[str, Any], output_html: 
 
 
 def render_report(run_dir: Path, output_html: Path | None = None, *, timeout: float = 120) -> Path:
-    """The per-run report: ``notebooks/run_report.ipynb`` over ``run_dir`` (summary.json + derived.parquet).
+    """The per-run report: ``report/notebooks/run_report.ipynb`` over ``run_dir`` (summary.json + derived.parquet).
 
     Args:
         run_dir: a folder written by ``run`` (its ``summary.json`` and ``derived.parquet`` are read).
