@@ -53,3 +53,28 @@ def test_a_log_without_kind_is_replayed_and_judged(tmp_path):
     assert any("no 'kind'" in w for w in summary["warnings"])
     assert "replay/pressure_a" in summary["metrics"]["replay"]
     assert any(c["name"].startswith("observer_error_band/") for c in summary["criteria"])
+
+
+def test_one_spelling_of_the_derivative_source_and_one_valve_source_default():
+    """run's derivatives="estimated" and identify's velocity="estimate" name the same thing; both accepted."""
+    import inspect
+
+    from pipeline.observe.offline import DEFAULT_VALVE_SOURCE, observer_inputs, run_observers
+    from pipeline.replay.identify import identify
+    from pipeline.replay.identify.inputs import _motion
+    from pipeline.replay.models import replay_log
+    from pipeline.run import run_log
+
+    log = read_mcap_native(DATASETS / "ch2_cyl_variable_stroke.mcap")
+    v1, a1, _ = _motion(log, "estimate")
+    v2, a2, _ = _motion(log, "estimated")
+    assert (v1 == v2).all() and (a1 == a2).all()
+    servo = read_mcap_native(DATASETS / "pneu_sine_2hz_sensors.mcap")
+    rig = load_rig("festo_slt20")
+    from pipeline.condition import condition
+
+    cond = condition(Log(servo.data.iloc[:500], servo.metadata))
+    a, b = observer_inputs(cond, rig, "estimate"), observer_inputs(cond, rig, "estimated")
+    assert (a.velocity == b.velocity).all() and a.sources == b.sources
+    for fn in (run_log, run_observers, observer_inputs, replay_log, identify):
+        assert inspect.signature(fn).parameters["valve_source"].default == DEFAULT_VALVE_SOURCE, fn.__name__

@@ -84,6 +84,7 @@ from pipeline.observe.energy import (
 )
 from pipeline.physics.params import ChemofluidicRig, load_rig
 from pipeline.physics.valve import NOMINAL_SPOOL, area_to_spool, spool_to_area
+from pipeline.physics.sensors import PRESSURE_FILTER_HZ as RIG_PRESSURE_FILTER_HZ
 
 __all__ = ["KINDS", "EXPERIMENTS", "ChemofluidicTruthEffects", "simulate", "reference_trajectory",
            "RESERVOIR_SET_POINT", "TRACKING_START", "SMC_GAINS", "N_SUBSTEPS", "N_SPOOL_STEPS"]
@@ -114,7 +115,7 @@ PSI = 6894.757293168
 CHAMBER_SENSOR = (1000 * PSI, 3000.0)
 RESERVOIR_SENSOR = (250 * PSI, 1000.0)
 TANK_SENSOR = (500 * PSI, 1000.0)
-PRESSURE_FILTER_HZ = 30.0
+PRESSURE_FILTER_HZ = RIG_PRESSURE_FILTER_HZ["ch4_centralized"]
 SPOOL_SENSOR_NOISE = 2e-6
 SPOOL_SENSOR_LSB = 4e-3 / 2**16
 

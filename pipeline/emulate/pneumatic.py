@@ -86,6 +86,7 @@ from pipeline.physics.params import (
     load_rig,
 )
 from pipeline.physics.valve import area_to_spool
+from pipeline.physics.sensors import PRESSURE_FILTER_HZ
 
 __all__ = ["KINDS", "EXPERIMENTS", "PneumaticTruthEffects", "simulate", "rig", "static_equilibrium",
            "reference_trajectory", "disturbance_force", "PREROLL", "SMC_GAINS", "SMC_GAINS_NOTE",
@@ -98,7 +99,7 @@ PREROLL = 1.5
 #: Mid-stroke of the 150 mm slide [m]: the centre of every reference.
 MID_STROKE = 0.075
 #: Pressure transducer model (see module docstring).
-PRESSURE_SENSOR_CUTOFF_HZ = 100.0
+PRESSURE_SENSOR_CUTOFF_HZ = PRESSURE_FILTER_HZ["festo_slt20"]
 PRESSURE_SENSOR_NOISE = 500.0
 PRESSURE_SENSOR_LSB = 1.0e6 / 10.0 * 20.0 / 2**16
 #: Spool position feedback of the MPYE (analog 0..10 V over the +/-1 mm stroke): noise and LSB [m].

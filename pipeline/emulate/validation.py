@@ -65,6 +65,7 @@ from pipeline.emulate.sensors import PositionSensor, PressureSensor, quantise
 from pipeline.errors import ParameterError, SimulationError
 from pipeline.log import CHANNELS, Log
 from pipeline.physics.params import ChemofluidicRig, load_rig
+from pipeline.physics.sensors import PRESSURE_FILTER_HZ
 
 __all__ = ["KINDS", "EXPERIMENTS", "ValidationTruthEffects", "simulate", "truth_setup", "stroke_trajectory",
            "WATER_DENSITY", "N_SUBSTEPS"]
@@ -82,8 +83,8 @@ SCALE_NOISE = 2e-6
 SCALE_RESOLUTION = 1e-6
 
 #: Transducers: (range [Pa], RMS noise [Pa], filter cut-off [Hz]); LSB = range / 2^14.
-_VESSEL_SENSOR = (200 * PSI, 1000.0, 100.0)
-_CYLINDER_SENSOR = (500 * PSI, 2000.0, 200.0)
+_VESSEL_SENSOR = (200 * PSI, 1000.0, PRESSURE_FILTER_HZ["ch2_vessel"])
+_CYLINDER_SENSOR = (500 * PSI, 2000.0, PRESSURE_FILTER_HZ["ch2_cylinder"])
 _TANK_SENSOR_LOW = (200 * PSI, 1000.0, 100.0)
 _TANK_SENSOR_HIGH = (500 * PSI, 1000.0, 100.0)
 

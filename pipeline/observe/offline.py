@@ -62,8 +62,14 @@ OBSERVERS = ("energy", "force_error", "ukf")
 UKF_MAX_SAMPLES = 20_000
 #: Default initial pressure of every observer in both chambers [Pa] (Ch. III sec. 6).
 DEFAULT_INITIAL_PRESSURE = 101325.0
+#: Where velocity and acceleration come from: the condition stage's zero-lag estimates or the rig's analog
+#: channels.  One spelling for run, replay, observe and identify; "estimate" (identify's old word) is accepted.
 DERIVATIVE_SOURCES = ("estimated", "logged")
+DERIVATIVE_ALIASES = {"estimate": "estimated"}
+#: The observers' valve input, and its default everywhere (run, replay, identify): "auto" is the
+#: commanded valve_area when logged, else the area of the measured spool.
 VALVE_SOURCES = ("auto", "valve_area", "spool_position")
+DEFAULT_VALVE_SOURCE = "auto"
 
 _DERIVATIVE_CHANNELS = {
     "estimated": ("condition/velocity", "condition/acceleration"),
@@ -152,8 +158,9 @@ def _filled(log: Log, name: str, warnings: list[str]) -> np.ndarray | None:
 
 
 def observer_inputs(log: Log, rig: PneumaticRig | ChemofluidicRig, derivatives: str = "estimated",
-                    valve_source: str = "auto") -> ObserverInputs | str:
+                    valve_source: str = DEFAULT_VALVE_SOURCE) -> ObserverInputs | str:
     """The observers' inputs from ``log`` (module docstring), or the reason they cannot run."""
+    derivatives = DERIVATIVE_ALIASES.get(derivatives, derivatives)
     if derivatives not in DERIVATIVE_SOURCES:
         raise BadInputError(f"derivatives must be one of {DERIVATIVE_SOURCES}, got {derivatives!r}")
     if valve_source not in VALVE_SOURCES:
@@ -214,7 +221,7 @@ def observer_inputs(log: Log, rig: PneumaticRig | ChemofluidicRig, derivatives: 
 
 
 def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives: str = "estimated",
-                  initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, valve_source: str = "auto",
+                  initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, valve_source: str = DEFAULT_VALVE_SOURCE,
                   observers: tuple[str, ...] = OBSERVERS,
                   ukf_max_samples: int | None = UKF_MAX_SAMPLES) -> ObserverRun:
     """Run the requested observers on ``log`` with ``rig`` (module docstring)."""

@@ -16,10 +16,33 @@ emulation both use these, so the offline replica is the emulated instrument.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import signal
+
+#: Corner [Hz] of the chamber-pressure transducers' 2nd-order Butterworth conditioning filter per packaged
+#: rig: Ch. IV sec. 6 says 30 Hz; Ch. III gives none (100 Hz is the emulator's choice, SDE-16 class);
+#: the Ch. II vessel and cylinder transducers are the emulator's choices.  The emulators build their
+#: sensors from this table and the identification assumes it when a log does not say.
+PRESSURE_FILTER_HZ: dict[str, float] = {"festo_slt20": 100.0, "ch4_centralized": 30.0,
+                                        "ch2_vessel": 100.0, "ch2_cylinder": 200.0}
+#: Where a log's metadata states the filter: (key, JSON field): the Ch. III and the Ch. IV emulator's spellings.
+PRESSURE_FILTER_METADATA = (("pressure_sensor", "cutoff_hz"), ("pressure_sensors", "filter_hz"))
+
+
+def pressure_filter_from_metadata(metadata: Mapping[str, Any]) -> float | None:
+    """The transducer filter corner [Hz] a log's metadata states, or None (read in this one place)."""
+    for key, field_name in PRESSURE_FILTER_METADATA:
+        if key in metadata:
+            try:
+                return float(json.loads(metadata[key])[field_name])
+            except (ValueError, KeyError, TypeError):
+                pass
+    return None
 
 
 def _bilinear(b_s: np.ndarray, a_s: np.ndarray, sample_time: float,

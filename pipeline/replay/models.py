@@ -59,7 +59,7 @@ from pipeline.log import Log
 from pipeline.observe._ode import advance_chamber, orifice_constants
 from pipeline.observe.energy import chemofluidic_observer_constants, energy_observer_chemofluidic, held_volumes
 from pipeline.observe.offline import hold_missing as _held
-from pipeline.observe.offline import observer_inputs
+from pipeline.observe.offline import DEFAULT_VALVE_SOURCE, observer_inputs
 from pipeline.physics.catalyst import catalyst_pack_step
 from pipeline.physics.chamber import energy_pressure_rate, heat_loss_ramp
 from pipeline.physics.liquid import inlet_mass_flow
@@ -322,7 +322,7 @@ def _first_finite(log: Log, name: str) -> float | None:
 
 def replay_log(log: Log, rig: PneumaticRig | ChemofluidicRig, *, kind: str | None = None,
                derivatives: str = "estimated", initial_pressure: Any = None,
-               valve_source: str = "auto") -> ReplayResult:
+               valve_source: str = DEFAULT_VALVE_SOURCE) -> ReplayResult:
     """Replay the plant model that fits the log's ``kind`` (metadata, or ``kind=``) and compare (module docstring).
 
     ``initial_pressure`` is used for the servo chambers only when the log has

@@ -12,6 +12,7 @@ import numpy as np
 
 from pipeline.log import Log
 from pipeline.physics.params import PneumaticRig, load_rig
+from pipeline.observe.offline import DEFAULT_VALVE_SOURCE
 
 from .results import IdentificationError
 from .inputs import _as_log, _as_rig, _channel, _motion, _valve_area, sensor_filter
@@ -25,7 +26,7 @@ from .parameter_file import write_params
 # --------------------------------------------------------------------------------------------
 
 def _observer_errors(log: Log, rig, velocity: str, initial_pressure, settle: float,
-                     observers: Sequence[str] = ("energy",), valve_source: str = "valve_area") -> dict[str, Any]:
+                     observers: Sequence[str] = ("energy",), valve_source: str = DEFAULT_VALVE_SOURCE) -> dict[str, Any]:
     """Observers on ``log`` with ``rig``: error after convergence per chamber against truth and measured.
 
     ``observers``: "energy" (Ch. III eq. 4 / Ch. IV eq. 22; depends on Cd) and,
@@ -80,7 +81,7 @@ def observer_error_before_after(log_with_sensors: Log | str | os.PathLike | None
                                 rig=None, params_file: str | os.PathLike | None = None, *,
                                 what: Iterable[str] | str | None = ("discharge_coefficient",),
                                 velocity: str = "auto", initial_pressure=None, settle: float = 0.5,
-                                observers: Sequence[str] = ("energy",), valve_source: str = "valve_area",
+                                observers: Sequence[str] = ("energy",), valve_source: str = DEFAULT_VALVE_SOURCE,
                                 **identify_options: Any) -> dict[str, Any]:
     """The energy observer's error after convergence with the nominal rig and with identified parameters.
 

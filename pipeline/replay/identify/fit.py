@@ -11,6 +11,7 @@ import numpy as np
 
 from pipeline.log import Log
 from pipeline.physics.params import PneumaticRig, with_overrides
+from pipeline.observe.offline import DEFAULT_VALVE_SOURCE
 
 from .results import (DEFAULT_KNOTS, FitGroup, FittedParameter, IdentificationError, IdentificationResult,
                       PARAMETER_ALIASES, SHORT_PULSE)
@@ -60,7 +61,7 @@ def identify(log: Log | str | os.PathLike, rig=None, *, what: Iterable[str] | st
              velocity: str = "auto", sensor_cutoff_hz: float | None = None,
              window: tuple[float | None, float | None] | None = None, min_speed: float = 0.02,
              catalyst_window: tuple[float, float] = (0.05, 0.3),
-             valve_source: str = "valve_area") -> IdentificationResult:
+             valve_source: str = DEFAULT_VALVE_SOURCE) -> IdentificationResult:
     """Fit the parameters the observers depend on from a log with pressure sensors (module docstring).
 
     Args:
@@ -81,7 +82,8 @@ def identify(log: Log | str | os.PathLike, rig=None, *, what: Iterable[str] | st
         catalyst_window: (before opening, after closing) [s] of each catalyst fit window.
         valve_source: the valve input of the observer model: "valve_area" (the commanded area,
             what the on-board observer used), "spool_position" (the area of the measured spool)
-            or "auto" (valve_area if logged).  Fit with the input the observer will be run with.
+            or "auto" (the default everywhere, ``observe.offline.DEFAULT_VALVE_SOURCE``: valve_area if
+            logged, else the spool).  Fit with the input the observer will be run with.
 
     Returns an :class:`IdentificationResult`.  Raises :class:`IdentificationError`
     when the log lacks what an item needs.

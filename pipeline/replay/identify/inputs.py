@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import json
 import math
 import os
 from pathlib import Path
@@ -12,6 +11,7 @@ import numpy as np
 from scipy import signal
 
 from pipeline.log import Log
+from pipeline.physics.sensors import pressure_filter_from_metadata
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig, load_rig
 
 from .results import DEFAULT_SENSOR_CUTOFF_HZ, IdentificationError
@@ -83,11 +83,12 @@ def _motion(log: Log, method: str) -> tuple[np.ndarray, np.ndarray, str]:
 
     ``method``: "auto" (the condition stage's zero-lag channels if the log has
     them, else :func:`pipeline.condition.derivatives.estimate_derivatives` on the
-    position), "estimate" (always estimate), "logged" (the rig's analog channels).
+    position), "estimated" or "estimate" (always estimate), "logged" (the rig's analog channels).
     """
     t = log.time
+    method = {"estimated": "estimate"}.get(method, method)  # run's spelling (observe.offline.DERIVATIVE_SOURCES)
     if method not in ("auto", "estimate", "logged"):
-        raise IdentificationError(f"velocity must be 'auto', 'estimate' or 'logged', got {method!r}")
+        raise IdentificationError(f"velocity must be 'auto', 'estimated' (or 'estimate') or 'logged', got {method!r}")
     if method == "logged":
         return (_channel(log, "velocity", "logged velocity"), _channel(log, "acceleration", "logged acceleration"),
                 "velocity, acceleration (logged analog differentiators)")
@@ -109,12 +110,9 @@ def _sensor_cutoff(log: Log, rig_name: str, override: float | None, warnings: li
     if override is not None:
         return float(override)
     md = log.metadata
-    for key, field_name in (("pressure_sensor", "cutoff_hz"), ("pressure_sensors", "filter_hz")):
-        if key in md:
-            try:
-                return float(json.loads(md[key])[field_name])
-            except (ValueError, KeyError, TypeError):
-                pass
+    stated = pressure_filter_from_metadata(md)
+    if stated is not None:
+        return stated
     stem = Path(rig_name).stem
     base = stem if stem in DEFAULT_SENSOR_CUTOFF_HZ else str(md.get("rig", ""))
     if base in DEFAULT_SENSOR_CUTOFF_HZ:

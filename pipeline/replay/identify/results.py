@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pipeline.errors import BadInputError
+from pipeline.physics.sensors import PRESSURE_FILTER_HZ
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig, with_overrides
 
 
@@ -36,11 +37,8 @@ PARAMETER_ALIASES: dict[str, str] = {
 #: Opening fractions |A|/A_max of the piecewise-linear Cd(f) knots.
 DEFAULT_KNOTS: tuple[float, ...] = (0.02, 0.05, 0.1, 0.2, 0.4, 0.7, 1.0)
 
-#: Transducer conditioning filter per packaged rig when the log does not say [Hz]: Ch. III SDE-16
-#: (the emulator's choice, the text gives none), Ch. IV 30 Hz (text), Ch. II vessel / cylinder
-#: transducers (the emulator's choices).
-DEFAULT_SENSOR_CUTOFF_HZ: dict[str, float] = {"festo_slt20": 100.0, "ch4_centralized": 30.0,
-                                              "ch2_vessel": 100.0, "ch2_cylinder": 200.0}
+#: Transducer conditioning filter per packaged rig when the log does not say [Hz] (physics/sensors.py).
+DEFAULT_SENSOR_CUTOFF_HZ: dict[str, float] = PRESSURE_FILTER_HZ
 
 #: Pressure-rate samples the lag of the filter needs before the residual counts [s].
 FILTER_SETTLE = 0.02

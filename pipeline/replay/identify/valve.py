@@ -11,6 +11,7 @@ import numpy as np
 
 from pipeline.log import Log
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig, with_overrides
+from pipeline.observe.offline import DEFAULT_VALVE_SOURCE
 
 from .results import FILTER_SETTLE, FitGroup, IdentificationError
 from .inputs import (_channel, _first_order_lag, _motion, _sensor_cutoff, _uniform_time, _valve_area, _window_mask,
@@ -60,7 +61,7 @@ class _ValveData:
 
 
 def _valve_data(log: Log, rig, rig_name: str, velocity: str, cutoff: float | None, window, warnings,
-                valve_source: str = "valve_area") -> _ValveData:
+                valve_source: str = DEFAULT_VALVE_SOURCE) -> _ValveData:
     what = "discharge-coefficient identification"
     t_all = log.time
     sel = _window_mask(t_all, window)
