@@ -148,3 +148,23 @@ def test_interrupt_exits_with_one_line_and_no_partial_files(tmp_path, sig, code)
     assert err.strip().splitlines() == [f"interrupted by {sig.name}: stopped; nothing partial left in {out}"]
     assert sorted(p.name for p in out.iterdir()) == []  # no output, and the lock released with the process
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.run-")]
+
+
+def test_batch_sigterm_exits_143_and_leaves_no_work_folders(tmp_path):
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for k in range(2):
+        shutil.copy(SOURCE, logs / f"run{k}.csv")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "pipeline", "batch", str(logs), "-o", str(out), "--workers", "1",
+                             "--progress", "none"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / ".tmp").exists() and time.monotonic() < deadline:  # a log is being processed
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == f"interrupted by SIGTERM: stopped; nothing partial left in {out}"
+    assert "Traceback" not in err
+    assert not (out / ".tmp").exists() and not (out / "summary.json").exists() and not (out / "runs").exists()
