@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import os
 import time as _time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +45,9 @@ from pipeline.log import Log
 from pipeline.observe.offline import ObserverRun, run_observers
 from pipeline.options import RunOptions
 from pipeline.progress import bar
+
+#: ``mapper(fn, jobs) -> results in order``: how independent chunks are run (builtin ``map``, a Dask client's).
+Mapper = Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]]
 
 #: Overlap of the RTS smoother's chunks, in time constants 1/(2 pi f_c).
 KALMAN_OVERLAP_TAUS = 40.0
@@ -66,27 +70,42 @@ def _overlap(tuning: Any, sample_time: float) -> int:
     return int(math.ceil(KALMAN_OVERLAP_TAUS * tau / sample_time))
 
 
+def _apply_window(job: tuple[Any, np.ndarray, float, float]) -> tuple[np.ndarray, dict[str, Any]]:
+    """One chunk's estimate (module level: picklable for process pools and Dask workers)."""
+    tuning, y, sample_time, noise_std = job
+    return _deriv._apply(tuning, y, sample_time, noise_std)
+
+
 def _apply_chunked(tuning: Any, y: np.ndarray, sample_time: float, noise_std: float,
-                   chunk: int, progress: bool | None = False) -> tuple[np.ndarray, dict[str, Any]]:
-    """``derivatives._apply`` over one segment, chunk by chunk with the tuning's overlap."""
+                   chunk: int, progress: bool | None = False,
+                   mapper: Mapper | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    """``derivatives._apply`` over one segment, chunk by chunk with the tuning's overlap.
+
+    The chunks are independent once tuned: ``mapper(fn, jobs)`` (default the builtin ``map``;
+    :func:`pipeline.batch.windows.client_mapper` spreads them over Dask workers) runs them.
+    """
     reach = _overlap(tuning, sample_time)
     if y.size <= chunk + 2 * reach:
         return _deriv._apply(tuning, y, sample_time, noise_std)
     out = np.empty(y.size)
     info: dict[str, Any] = tuning.info
-    parts = chunk_slices(y.size, chunk)
-    for part in bar(parts, f"derivative {tuning.derivative} ({tuning.method})", progress):
+    windows = []
+    for part in chunk_slices(y.size, chunk):
         # the reach each side, and never fewer than 2 reach + 1 samples (the window of the edge fits)
         a, b = max(part.start - reach, 0), min(part.stop + reach, y.size)
         a, b = max(min(a, b - (2 * reach + 1)), 0), min(max(b, a + 2 * reach + 1), y.size)
-        est, info = _deriv._apply(tuning, y[a:b], sample_time, noise_std)
+        windows.append((a, b, part))
+    jobs = [(tuning, y[a:b], sample_time, noise_std) for a, b, part in windows]
+    results = (mapper or map)(_apply_window, jobs)
+    for (a, _, part), (est, info) in zip(windows, bar(results, f"derivative {tuning.derivative} ({tuning.method})",
+                                                   progress, total=len(jobs))):
         out[part] = est[part.start - a:part.stop - a]
     return out, info
 
 
 def estimate_derivatives_chunked(time: np.ndarray, position: np.ndarray, method: str = "auto",
-                                 chunk_samples: int = 600_000,
-                                 progress: bool | None = False) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+                                 chunk_samples: int = 600_000, progress: bool | None = False,
+                                 mapper: Mapper | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """:func:`pipeline.condition.derivatives.estimate_derivatives` applied in chunks (module docstring).
 
     Same arguments and result (``info`` as the whole-log one, plus ``chunk_samples``).
@@ -126,7 +145,7 @@ def estimate_derivatives_chunked(time: np.ndarray, position: np.ndarray, method:
             record["note"] = "fewer than 8 samples and no longer segment to tune from: no estimate"
             continue
         outputs = [(own_done[tu.derivative], tu.info) if tu.derivative in own_done
-                   else _apply_chunked(tu, x[seg], dt, spectrum.noise_std, chunk, progress) for tu in tunings]
+                   else _apply_chunked(tu, x[seg], dt, spectrum.noise_std, chunk, progress, mapper) for tu in tunings]
         (v, vi), (a, ai) = outputs
         velocity[seg] = v
         acceleration[seg] = a
@@ -138,7 +157,7 @@ def estimate_derivatives_chunked(time: np.ndarray, position: np.ndarray, method:
 
 
 def condition_chunked(log: Log, derivative_method: str | None, chunk_seconds: float,
-                      progress: bool | None = False) -> Log:
+                      progress: bool | None = False, mapper: Mapper | None = None) -> Log:
     """:func:`pipeline.condition.condition` with the zero-lag derivatives estimated in chunks of ``chunk_seconds``."""
     from pipeline.condition import condition
 
@@ -147,7 +166,8 @@ def condition_chunked(log: Log, derivative_method: str | None, chunk_seconds: fl
 
     def chunked(time, position, method):
         dt = float(np.median(np.diff(time[: min(time.size, 10_000)])))
-        return estimate_derivatives_chunked(time, position, method, int(round(chunk_seconds / dt)), progress)
+        return estimate_derivatives_chunked(time, position, method, int(round(chunk_seconds / dt)), progress,
+                                            mapper)
 
     return condition(log, derivative_method=derivative_method, derivative_estimator=chunked)
 
@@ -205,8 +225,12 @@ def run_observers_chunked(log: Log, rig: Any, chunk_seconds: float, progress: bo
     return ObserverRun(ordered, skipped, inputs, {}, warnings)
 
 
-def analyse_chunked(src: str | os.PathLike, options: RunOptions, timings: dict[str, float]):
-    """Ingest, then :func:`pipeline.analyse.analyse` with the chunked derivatives and observers."""
+def analyse_chunked(src: str | os.PathLike, options: RunOptions, timings: dict[str, float],
+                    mapper: Mapper | None = None):
+    """Ingest, then :func:`pipeline.analyse.analyse` with the chunked derivatives and observers.
+
+    ``mapper`` runs the derivative chunks (default: in this process, one after the other).
+    """
     from pipeline.analyse import Stages, analyse
     from pipeline.run import load_rig_for, read_input
 
@@ -216,7 +240,7 @@ def analyse_chunked(src: str | os.PathLike, options: RunOptions, timings: dict[s
     rig, info = load_rig_for(raw, options.params)
     seconds = float(options.chunk_seconds)
     shown = options.progress
-    stages = Stages(condition=lambda log, method: condition_chunked(log, method, seconds, shown),
+    stages = Stages(condition=lambda log, method: condition_chunked(log, method, seconds, shown, mapper),
                     observers=lambda log, rig_, **kw: run_observers_chunked(log, rig_, seconds, shown, **kw))
     return analyse(raw, rig, options, rig_info=info, source=Path(src), timings=timings, stages=stages)
 

@@ -74,6 +74,21 @@ def test_process_cluster_same_records_and_limits(tmp_path):
         capped = run_batch([slow], tmp_path / "capped", BatchOptions(scheduler=c.scheduler_address, report=False,
                                                                      memory_limit=64 * 2**20, progress="none"))
         assert capped.summary["logs"][0]["state"] == "error" and capped.status == 2
+        # one long log split by time windows over the two worker processes == one process
+        from pipeline.bench.labday import tiled_dataset
+        from pipeline.batch.windows import run_log_on_cluster
+        from pipeline.run import run_log
+
+        log, _ = tiled_dataset(tmp_path, "pneu_sine_2hz_sensors", 60.0)
+        opts = {"observers": ("energy",), "report": False}
+        one = run_log(log, tmp_path / "one", chunk_seconds=10.0, **opts)
+        with distributed.Client(c.scheduler_address, set_as_default=False) as client:
+            spread = run_log_on_cluster(log, tmp_path / "spread", client, chunk_seconds=10.0, **opts)
+            assert len(client.run(lambda: 1)) == 2  # two worker processes
+        for s in (one.summary, spread.summary):
+            s.pop("timings")
+            s["metrics"]["observer_inputs"].pop("samples_per_second")
+        assert spread.summary == one.summary
 
 
 def test_process_cluster_daemonic_workers_state_the_limitation(tmp_path):
