@@ -1,0 +1,51 @@
+"""Long-log benchmark helpers: exponent fit, tiling on a continuous axis, progress bars (not timed)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.bench.labday import tiled_dataset
+from pipeline.bench.longlog import SKIP_SECONDS, tile_bounds
+from pipeline.bench.scaling import fit_exponent
+from pipeline.progress import StageBar, bar, wanted
+
+
+def test_fit_exponent_recovers_a_power_law():
+    n = [1e5, 2e5, 4e5, 8e5]
+    assert fit_exponent(n, [3e-6 * k**1.5 for k in n]) == pytest.approx(1.5, abs=1e-9)
+    assert fit_exponent(n, [2e-6 * k for k in n]) == pytest.approx(1.0, abs=1e-9)
+    assert fit_exponent([1e5], [1.0]) is None
+
+
+def test_tile_is_a_whole_number_of_periods_after_the_start_up():
+    t = np.arange(70_001) * 1e-3
+    a, b = tile_bounds(t, 0.5)
+    assert t[a] == pytest.approx(SKIP_SECONDS)
+    assert ((b - a) * 1e-3 / 0.5) == pytest.approx(round((b - a) * 1e-3 / 0.5))
+
+
+def test_tiled_dataset_is_continuous_and_periodic(tmp_path):
+    from pipeline.ingest import read_log
+
+    path, built = tiled_dataset(tmp_path, "pneu_sine_2hz_sensors", 20.0)
+    assert built > 0 and tiled_dataset(tmp_path, "pneu_sine_2hz_sensors", 20.0) == (path, 0.0)  # cached
+    log = read_log(path)
+    t = log.time
+    assert t.size == 20_001 and np.allclose(np.diff(t), 1e-3, atol=1e-9)  # no gap, no repeated stamp
+    ref = log.channel("position_desired")
+    tile = 6000  # 8 s log minus its first 2 s: 12 periods of 0.5 s
+    assert np.array_equal(ref[:tile], ref[tile:2 * tile])
+    assert log.metadata["tracking_start"] in (0, 0.0, "0.0")
+
+
+def test_progress_bars_only_when_asked(capsys):
+    assert wanted(True) and not wanted(False)
+    assert list(bar(range(3), "derivative 1", False)) == [0, 1, 2]
+    assert capsys.readouterr().err == ""
+    assert list(bar(range(3), "derivative 1", True)) == [0, 1, 2]
+    stages = StageBar(2, True)
+    stages.done("condition", 1.0)
+    stages.close()
+    err = capsys.readouterr().err
+    assert "derivative 1" in err and "condition" in err
