@@ -116,7 +116,7 @@ def format_benchmark(result: dict[str, Any]) -> str:
                      + (f"  {r['error']}" if r["error"] else ""))
     lines.append(f"batch {result['batch_seconds']:.1f} s ({result['samples_per_second'] / 1e3:.0f} k samples/s); "
                  f"extrapolated to S = 1: {result['extrapolated_s1_seconds'] / 60:.0f} min, peak RSS per worker "
-                 f"{(result['extrapolated_s1_peak_rss_bytes'] or 0) / 1e9:.1f} GB (linear)")
+                 f"{(result['extrapolated_s1_peak_rss_bytes'] or 0) / 1e9:.1f} GB (absolute peak x 1/S: an upper bound)")
     return "\n".join(lines)
 
 
