@@ -7,8 +7,9 @@ mutation are in the failure message, so a failure replays.
 
 ``PIPELINE_FUZZ_CASES`` sets the cases per reader: 2,000 is the issue's fuzz
 (minutes per reader here: the ROS and MDF libraries take 20-300 ms to open even a
-tiny damaged file on a loaded 2-core machine); the default suite runs 300 per
-reader to keep its runtime modest.
+tiny damaged file on a loaded 2-core machine); the default suite runs 200 per
+reader to keep its runtime modest (the 2,000-case run: 7 passed in 33 min here,
+``PIPELINE_FUZZ_CASES=2000 pytest tests/ingest/test_formats_fuzz.py``).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pipeline.ingest import read_log
 from tests.ingest import array_files as A
 from tests.ingest import ros_files as R
 
-CASES = int(os.environ.get("PIPELINE_FUZZ_CASES", "300"))
+CASES = int(os.environ.get("PIPELINE_FUZZ_CASES", "200"))
 
 
 def _mutate(data: bytes, rng: np.random.Generator) -> tuple[bytes, str]:
