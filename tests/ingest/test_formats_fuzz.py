@@ -1,4 +1,4 @@
-"""Seeded mutation fuzz of each lab-format reader: 2,000 damaged copies of a valid file per reader.
+"""Seeded mutation fuzz of each lab-format reader: damaged copies of a valid file per reader (200, or 2,000).
 
 Each case cuts, flips, overwrites or duplicates bytes of a file written by the
 format's own library; reading it must give a Log or a documented
