@@ -177,8 +177,9 @@ def write_mcap(
             chunk_size=chunk_size,
             compression=_compression(compression),
             # Message indexes too (16 B per message, uncompressed: a v1 file
-            # grows by ~60 %): @mcap/core's indexed reader refuses chunk
-            # indexes without them.  Version 2 has ~1000x fewer messages.
+            # is ~3x larger, 1.39 -> 4.09 MB for pneu_sine_2hz_sensors):
+            # @mcap/core's indexed reader refuses chunk indexes without them.
+            # Version 2 has ~1000x fewer messages.
             index_types=IndexType.ALL,
             repeat_channels=True,
             repeat_schemas=True,
