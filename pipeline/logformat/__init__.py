@@ -1,6 +1,8 @@
 """Writers of the emulator's native log files (MCAP and CSV) and file helpers.
 
-The layout is documented in ``datasets/README.md``.  ``read_mcap_native`` and
+The layout is documented in ``datasets/README.md`` (MCAP layout version 2 by
+default, version 1 still read and written on request; ``docs/LOGFORMAT.md``);
+``derived.write_derived_mcap`` writes a run's ``derived.mcap``.  ``read_mcap_native`` and
 ``read_csv_native`` read back exactly that layout (round-trip tests, tools);
 general input files go through the ingest stage.
 """
