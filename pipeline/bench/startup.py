@@ -8,7 +8,10 @@ machine load hits all alike):
 - a bare record walk of a log with the mcap library (``StreamReader`` over every
   record, chunks decompressed and CRC-checked, payloads not decoded): baseline
   of ``inspect``;
-- ``python -m pipeline inspect LOG``: target <= 0.5 s over the bare walk.
+- ``python -m pipeline inspect LOG``: target <= 0.5 s over the reader;
+- ``read_log(LOG)`` in a fresh interpreter and warm in this process: what the
+  reader itself costs, so that start-up (imports, numba and pint caches) and
+  the decoding of the samples are told apart.
 
 The log: the shipped ``pneu_sine_2hz_sensors`` dataset (native v2) tiled to 10
 minutes (written once into ``workdir``, zstd level 9 to keep the set-up short).
@@ -68,6 +71,7 @@ def run_startup_benchmark(workdir: str | os.PathLike, scale: float = 1.0) -> dic
         "python_pass": [py, "-c", "pass"],
         "pipeline_help": [py, "-m", "pipeline", "--help"],
         "bare_record_walk": [py, "-c", _WALK, str(log)],
+        "read_log_cold": [py, "-c", "import sys; from pipeline.ingest import read_log; read_log(sys.argv[1])", str(log)],
         "inspect": [py, "-m", "pipeline", "inspect", str(log)],
     }
     _time(commands["inspect"], env)  # warm-up: numba and pint caches on disk, files in the page cache
@@ -76,6 +80,12 @@ def run_startup_benchmark(workdir: str | os.PathLike, scale: float = 1.0) -> dic
         for name, argv in commands.items():
             runs[name].append(_time(argv, env))
     med = {k: statistics.median(v) for k, v in runs.items()}
+    from pipeline.ingest import read_log
+
+    read_log(log)  # this process: imports done, numba caches loaded
+    start = time.perf_counter()
+    read_log(log)
+    warm = time.perf_counter() - start
     return {
         "log": f"{log.name} ({log.stat().st_size / 1e6:.1f} MB)",
         "median_s": med,
@@ -86,6 +96,9 @@ def run_startup_benchmark(workdir: str | os.PathLike, scale: float = 1.0) -> dic
         "inspect_over_walk_s": med["inspect"] - med["bare_record_walk"],
         "inspect_over_walk_ratio": med["inspect"] / med["bare_record_walk"],
         "inspect_overhead_target_s": INSPECT_OVERHEAD_TARGET,
+        "read_log_warm_s": warm,
+        "startup_of_reader_s": med["read_log_cold"] - warm,
+        "inspect_over_warm_reader_s": med["inspect"] - warm,
     }
 
 
@@ -99,4 +112,7 @@ def format_benchmark(result: dict[str, Any]) -> str:
         f"bare record walk (mcap) {m['bare_record_walk']:.3f} s",
         f"pipeline inspect        {m['inspect']:.3f} s  (+{result['inspect_over_walk_s']:.3f} s, "
         f"{result['inspect_over_walk_ratio']:.2f}x the walk; target <= +{INSPECT_OVERHEAD_TARGET} s)",
+        f"read_log, fresh process  {m['read_log_cold']:.3f} s; warm in this process {result['read_log_warm_s']:.3f} s: "
+        f"start-up of the reader +{result['startup_of_reader_s']:.3f} s, inspect over the warm reader "
+        f"+{result['inspect_over_warm_reader_s']:.3f} s",
     ])
