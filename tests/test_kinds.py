@@ -76,5 +76,8 @@ def test_one_spelling_of_the_derivative_source_and_one_valve_source_default():
     cond = condition(Log(servo.data.iloc[:500], servo.metadata))
     a, b = observer_inputs(cond, rig, "estimate"), observer_inputs(cond, rig, "estimated")
     assert (a.velocity == b.velocity).all() and a.sources == b.sources
-    for fn in (run_log, run_observers, observer_inputs, replay_log, identify):
+    from pipeline.options import RunOptions
+
+    assert RunOptions().valve_source == DEFAULT_VALVE_SOURCE  # run_log takes its options from RunOptions
+    for fn in (run_observers, observer_inputs, replay_log, identify):
         assert inspect.signature(fn).parameters["valve_source"].default == DEFAULT_VALVE_SOURCE, fn.__name__

@@ -90,9 +90,13 @@ def test_chemofluidic_run(runs):
     assert set(m["observers"]) == {"energy", "force_error", "ukf", "onboard"}  # observe: chemofluidic force-error + UKF
     assert not m["observers_skipped"]
     assert m["observer_inputs"]["sources"]["supply_pressure"] == "pressure_reservoir"
-    # the 30 Hz second-order sensor filter delays the measured signal by ~7.5 ms at low frequency:
-    # the observer leads it (Ch. IV sec. 6)
-    assert m["observers"]["energy"]["a"]["measured"]["phase_lag"] < 0.0
+    # the 30 Hz second-order sensor filter delays the measured signal by ~7.5 ms at low frequency: an
+    # observer that has converged leads it (Ch. IV sec. 6). Since issue 13 the chambers start with trapped gas
+    # (475 / 510 kPa) and the observers at 101 kPa: measured (2026-12-17) the UKF converges at 8.0 s and leads
+    # by 8.2 ms; the energy observer never enters the band in these 10 s, so its lag is undetermined (None)
+    assert m["observers"]["ukf"]["a"]["measured"]["phase_lag"] < -5e-3
+    energy_a = m["observers"]["energy"]["a"]["measured"]
+    assert energy_a["convergence_time_absolute"] is None and energy_a["phase_lag"] is None
     assert m["tracking"]["excitation"]["frequency"] == 1.0
     assert m["reservoir"]["rise_time"] > 0.0
     assert {c["name"] for c in summary["criteria"]} >= {"observer_error_band/energy/a", "tracking_indistinguishable"}

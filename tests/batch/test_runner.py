@@ -152,15 +152,15 @@ def test_memory_limit_recorded_as_memory_error(tmp_path):
     root = tmp_path / "in"
     copy(PASSING, root)
     copy(CSV, root)
-    # 900 MiB of address space: below what run_log maps (~2 GB virtual with numba/pyarrow threads)
-    result = run_batch([root], tmp_path / "out", BatchOptions(workers=1, report=False, memory_limit=900 * 2**20,
+    # 500 MiB of address space: below what run_log maps (~1 GB virtual since the lazy imports of issue 15)
+    result = run_batch([root], tmp_path / "out", BatchOptions(workers=1, report=False, memory_limit=500 * 2**20,
                                                               progress="none"))
     assert len(result.summary["logs"]) == 2 and result.status == 2
     for r in result.summary["logs"]:
         # a Python-level allocation failure is a MemoryError; a C++ one (std::bad_alloc) aborts the
         # worker, which the parent records as WorkerDiedError naming the memory limit
         assert r["state"] == "error" and r["error"]["type"] in ("MemoryError", "WorkerDiedError"), r["error"]
-        assert "memory limit of 900 MiB" in r["error"]["message"] or "memory limit 900 MiB" in r["error"]["message"]
+        assert "memory limit of 500 MiB" in r["error"]["message"] or "memory limit 500 MiB" in r["error"]["message"]
 
 
 def test_progress_lines_format(capsys):

@@ -92,13 +92,14 @@ def test_same_seed_gives_identical_logs_and_another_seed_does_not():
 
 
 #: Measured on a 0.6 s pneu_sine_2hz_sensors run (seed of the catalogue), this effect only vs. all off:
-#: (largest chamber-pressure change [Pa], largest position change [m]).
-EFFECT_SIZE = {"heat_transfer_coefficient": (1570.0, 6.64e-5), "cd_falloff_fraction": (8407.0, 4.04e-4),
-               "spool_bandwidth_hz": (32205.0, 1.249e-3), "dither_amplitude": (3125.0, 1.25e-4),
-               "tube_length": (7738.0, 1.79e-4), "tube_loss_area": (5116.0, 3.20e-4),
-               "static_friction_excess": (4851.0, 6.02e-5), "piston_leak_area": (961.0, 4.51e-5),
-               "valve_null_leak_area": (2072.0, 8.95e-5), "mass_scatter": (2994.0, 6.81e-5),
-               "friction_scatter": (6861.0, 1.82e-4), "cd_scatter": (4358.0, 2.72e-4)}
+#: (largest chamber-pressure change [Pa], largest position change [m]). Re-measured 2026-12-17 after the
+#: run's start state became the text's (at rest, chamber A at 475 kPa; issue 13).
+EFFECT_SIZE = {"heat_transfer_coefficient": (1321.0, 5.87e-5), "cd_falloff_fraction": (8240.0, 4.56e-4),
+               "spool_bandwidth_hz": (22840.0, 5.69e-4), "dither_amplitude": (2423.0, 4.93e-5),
+               "tube_length": (8389.0, 1.71e-4), "tube_loss_area": (5528.0, 3.24e-4),
+               "static_friction_excess": (5894.0, 5.97e-5), "piston_leak_area": (164.3, 1.85e-5),
+               "valve_null_leak_area": (1538.0, 6.89e-5), "mass_scatter": (2981.0, 7.01e-5),
+               "friction_scatter": (6417.0, 1.59e-4), "cd_scatter": (4309.0, 2.52e-4)}
 
 
 @pytest.mark.parametrize("effect", PneumaticTruthEffects.SWITCHES)

@@ -147,8 +147,8 @@ def test_bad_options(pneumatic_log):
 
 def test_every_observer_runs_on_a_shipped_chemofluidic_dataset():
     """datasets/chemo_sine_1hz_sensors.mcap through ingest + condition: energy, force-error and UKF
-    estimates, finite, whose RMS error against the measured pressures after 2 s is well below their
-    error at the start (they start at 400 kPa, the log at atmospheric)."""
+    estimates, finite, whose RMS error against the measured pressures after 7 s is below their
+    error in the first 2 s (they start at 400 kPa, the chambers with trapped gas at 475 / 510 kPa)."""
     from pipeline.condition import condition
     from pipeline.ingest import read_log
 
@@ -160,15 +160,19 @@ def test_every_observer_runs_on_a_shipped_chemofluidic_dataset():
     channels = run.channels()
     for name in OBSERVERS:
         assert f"observer/{name}/pressure_a" in channels and f"observer/{name}/pressure_b" in channels
-    late = log.time >= log.time[0] + 2.0
+    # the Ch. IV chambers start with trapped gas (A 475 kPa, B 510 kPa) since issue 13; the observers
+    # (started at 400 kPa) take ~6 s to settle on this run, so "late" is the last 3 s
+    late = log.time >= log.time[0] + 7.0
+    early = log.time <= log.time[0] + 2.0
     for name, (pa, pb) in run.estimates.items():
         for est, measured in ((pa, log.channel("pressure_a")), (pb, log.channel("pressure_b"))):
             ok = late & np.isfinite(measured)
             assert np.all(np.isfinite(est))
             rms = np.sqrt(np.mean((est - measured)[ok] ** 2))
-            # measured: late RMS 17.3 (ukf a) to 29.3 kPa (force_error a), start error 299 kPa
-            assert rms < 35e3, (name, rms)
-            assert abs(est[0] - measured[0]) > 2.5e5
+            rms_early = np.sqrt(np.mean((est - measured)[early & np.isfinite(measured)] ** 2))
+            # measured (2026-12-17): RMS after 7 s 19.0 (ukf a) to 51.6 kPa (energy b); first 2 s 44-177 kPa
+            assert rms < 60e3 and rms < rms_early, (name, rms, rms_early)
+            assert abs(est[0] - measured[0]) > 7e4  # started 75 kPa (A) / 110 kPa (B) off
     # ukf_max_samples still applies on chemofluidic logs
     short = run_observers(log, rig, observers=("ukf",), ukf_max_samples=100)
     assert "ukf_max_samples" in short.skipped["ukf"]

@@ -73,8 +73,11 @@ def test_chemofluidic_reservoir(load_summary):
     s = load_summary(CHEMO)
     km = key_metrics(s)
     assert km["reservoir_max_deviation"] == s["metrics"]["reservoir"]["max_deviation"]
-    assert km["observer_max_error"] == max(s["metrics"]["observers"]["energy"][c]["measured"]
-                                           ["after_convergence"]["max_abs"] for c in "ab")
+    # since issue 13 the Ch. IV observer starts off the trapped chamber gas and may never enter the band on
+    # this run: then both chambers' after_convergence max_abs is None and so is the key metric
+    values = [s["metrics"]["observers"]["energy"][c]["measured"]["after_convergence"]["max_abs"] for c in "ab"]
+    values = [v for v in values if v is not None]
+    assert km["observer_max_error"] == (max(values) if values else None)
 
 
 def test_sweep_bandwidth_follows_the_summary(load_summary):
