@@ -186,7 +186,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if getattr(args, "wall_heat", False):
         from pipeline.replay.identify_heat import identify_wall_heat_to_file
 
-        return identify_wall_heat_to_file([args.log, *(args.also or [])], args.output, args.rig)
+        return identify_wall_heat_to_file([args.log, *(args.also or [])], args.output, args.rig,
+                                          bed_state=args.bed_state, bed_from=args.bed_from)
     if getattr(args, "valve_model", False):
         from pipeline.replay.identify_valve import identify_valve_model_to_file
 
@@ -388,6 +389,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_observer_input_options(ide)
     ide.add_argument("--wall-heat", action="store_true",
                      help="Ch. II runs: fit h of the area-scaled wall heat model (docs/IDENTIFICATION.md)")
+    ide.add_argument("--bed-state", action="store_true",
+                     help="--wall-heat: fit h jointly with the catalyst-bed thermal state (C_b, G_b, start temperature)")
+    ide.add_argument("--bed-from", metavar="FILE",
+                     help="--wall-heat --bed-state: hold the bed's C_b and G_b from this wall-heat file")
     ide.add_argument("--valve-model", action="store_true",
                      help="Ch. III runs: fit the valve model (spool lag, C_d(opening)) for `run --valve-source "
                           "identified --valve-model FILE` (docs/IDENTIFICATION.md)")

@@ -4,7 +4,7 @@
 
 For every experiment: the truth with all effects, with none, and with each effect of
 ``ValidationTruthEffects.SWITCHES`` alone and removed, each replayed by the dissertation's model
-(eq. 44) and by ours (``pipeline.replay.wall_heat`` with the packaged identified h of the rig).
+(eq. 44) and by ours (``pipeline.replay.wall_heat`` with the packaged identified model of the rig: h, G_0 and the bed state).
 Prints one markdown row per effect (docs/IDENTIFICATION.md quotes the table of ch2_cyl_1in_pulses).
 """
 
@@ -30,13 +30,13 @@ def main(names: list[str]) -> int:
 
         def score(eff) -> str:
             run = single_volume_run(validation.simulate(exp, eff), rig, name)
-            ours = prediction_metrics(_replay(run, rig, h.heat_transfer_coefficient), run.measured)["nrmse"]
+            ours = prediction_metrics(_replay(run, rig, h), run.measured)["nrmse"]
             p44, _ = replay_single_volume(run.time, run.inlet, run.tank, rig, volume=run.volume,
                                           volume_rate=run.volume_rate, exhaust_valve=run.exhaust,
                                           initial_pressure=run.initial_pressure)
             return f"{100 * prediction_metrics(p44, run.measured)['nrmse']:.1f} % / {100 * ours:.1f} %"
 
-        print(f"{name} (h = {h.heat_transfer_coefficient:.3g} W/(m2 K)); alone and removed: eq. (44) / ours")
+        print(f"{name} ({h}); alone and removed: eq. (44) / ours")
         print(f"| all effects on | {score(effects())} | |\n| none | {score(effects.none())} | |")
         for switch in effects.SWITCHES:
             print(f"| {switch} | {score(effects.only(switch))} | {score(dataclasses.replace(effects(), **{switch: 0.0}))} |",

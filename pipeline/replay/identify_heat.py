@@ -83,22 +83,37 @@ def single_volume_run(log: Log, rig: ChemofluidicRig, name: str = "") -> SingleV
                            str(log.metadata.get("sha256", "")))
 
 
-def _replay(run: SingleVolumeRun, rig: ChemofluidicRig, h: float) -> np.ndarray:
-    return replay_single_volume_wall(run.time, run.inlet, run.tank, rig, WallHeatModel(h), volume=run.volume,
+def _replay(run: SingleVolumeRun, rig: ChemofluidicRig, h: float | WallHeatModel) -> np.ndarray:
+    model = h if isinstance(h, WallHeatModel) else WallHeatModel(h)
+    return replay_single_volume_wall(run.time, run.inlet, run.tank, rig, model, volume=run.volume,
                                      volume_rate=run.volume_rate, exhaust_valve=run.exhaust,
                                      initial_pressure=run.initial_pressure, fixed_vessel=run.fixed_vessel)["pressure"]
 
 
 @dataclass
 class WallHeatFit:
-    """The identified h and, per run, NRMSE of our model at h and of the dissertation's eq. (44) replay."""
+    """The identified h and, per run, NRMSE of our model at h and of the dissertation's eq. (44) replay.
+
+    ``model``: the whole identified model when more than h was fitted (``identify --wall-heat --bed-state``,
+    :mod:`pipeline.replay.identify_bed`); ``fitted``: the names fitted (the others held), ``std``: their
+    standard errors (white residual, from the Jacobian).
+    """
 
     heat_transfer_coefficient: float
     runs: dict[str, dict[str, float]] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
+    model: WallHeatModel | None = None
+    fitted: tuple[str, ...] = ("heat_transfer_coefficient",)
+    std: dict[str, float] = field(default_factory=dict)
+    held_from: str = ""
+
+    def wall_model(self) -> WallHeatModel:
+        """The identified :class:`WallHeatModel` (h alone: the wall held, the bed at the rig's temperature)."""
+        return self.model if self.model is not None else WallHeatModel(self.heat_transfer_coefficient)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"heat_transfer_coefficient": self.heat_transfer_coefficient, "runs": self.runs}
+        return {"heat_transfer_coefficient": self.heat_transfer_coefficient, "runs": self.runs,
+                "model": self.wall_model()._asdict(), "fitted": list(self.fitted), "std": self.std}
 
 
 def fit_wall_heat(runs: Sequence[SingleVolumeRun], rig: ChemofluidicRig, bounds=H_BOUNDS) -> WallHeatFit:
@@ -142,27 +157,53 @@ def write_wall_heat(fit: WallHeatFit, path: str | Path, rig_name: str) -> Path:
              "# written by `python -m pipeline identify --wall-heat`.",
              f'rig = "{rig_name}"', "", "[wall_heat]",
              f'heat_transfer_coefficient = {{ value = {fit.heat_transfer_coefficient!r}, unit = "W/(m^2*K)", '
-             f'source = "identified: least squares on {runs}" }}', "", "[wall_heat.nrmse]"]
+             f'source = "{_source("heat_transfer_coefficient", fit, runs)}" }}']
+    model = fit.wall_model()
+    if model.has_bed_state or model.wall_conductance > 0.0:
+        for key, unit in BED_KEYS:
+            lines.append(f'{key} = {{ value = {float(getattr(model, key))!r}, unit = "{unit}", '
+                         f'source = "{_source(key, fit, runs)}" }}')
+    lines += ["", "[wall_heat.nrmse]"]
     for name, row in fit.runs.items():
-        lines.append(f'"{name}" = {{ wall_heat = {row["nrmse_wall_heat"]!r}, eq44 = {row["nrmse_eq44"]!r} }}')
+        extra = f', wall_heat_h_only = {row["nrmse_h_only"]!r}' if "nrmse_h_only" in row else ""
+        lines.append(f'"{name}" = {{ wall_heat = {row["nrmse_wall_heat"]!r}, eq44 = {row["nrmse_eq44"]!r}{extra} }}')
     with atomic_output(path) as stream:
         stream.write(("\n".join(lines) + "\n").encode("utf-8"))
     return path
 
 
+def _source(key: str, fit: WallHeatFit, runs: str) -> str:
+    if key not in fit.fitted:
+        if key == "wall_conductance":
+            return "held at 0 (one wall geometry: not separable from h)"
+        return f"held: from {fit.held_from}" if fit.held_from else "held (not fitted)"
+    std = fit.std.get(key)
+    return f"identified: least squares on {runs}" + (f"; std {std:.3g}" if std is not None else "")
+
+
+#: Keys of the bed state and lumped wall conductance in a wall-heat file, with their units.
+BED_KEYS = (("wall_conductance", "W/K"), ("bed_heat_capacity", "J/K"), ("bed_conductance", "W/K"),
+            ("bed_initial_temperature", "K"))
+
+
 def read_wall_heat(path: str | Path) -> WallHeatModel:
-    """The :class:`WallHeatModel` of a file written by :func:`write_wall_heat`."""
+    """The :class:`WallHeatModel` of a file written by :func:`write_wall_heat` (bed keys optional)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-        value = float(data["wall_heat"]["heat_transfer_coefficient"]["value"])
+        section = data["wall_heat"]
+        value = float(section["heat_transfer_coefficient"]["value"])
+        extra = {key: float(section[key]["value"]) for key, _ in BED_KEYS if key in section}
+        return WallHeatModel(value, **extra)
     except (OSError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as exc:
         raise BadInputError(f"{path}: not a wall-heat file ({exc})") from exc
-    return WallHeatModel(value)
 
 
-def identify_wall_heat_to_file(logs: Sequence[str | Path], output: str | Path, rig_name: str | None = None) -> int:
-    """``identify --wall-heat``: read the logs, fit h jointly, print both models' NRMSE per run, write ``output``."""
+def identify_wall_heat_to_file(logs: Sequence[str | Path], output: str | Path, rig_name: str | None = None, *,
+                               bed_state: bool = False, bed_from: str | Path | None = None) -> int:
+    """``identify --wall-heat [--bed-state [--bed-from FILE]]``: read the logs, fit jointly, print both models'
+    NRMSE per run, write ``output``.  ``bed_state``: h with the catalyst-bed state
+    (:mod:`pipeline.replay.identify_bed`); ``bed_from``: hold the bed's C_b and G_b from that wall-heat file."""
     from pipeline.ingest import read_log
     from pipeline.physics.params import load_rig
 
@@ -174,10 +215,20 @@ def identify_wall_heat_to_file(logs: Sequence[str | Path], output: str | Path, r
     rig = load_rig(rig_id)
     if not isinstance(rig, ChemofluidicRig):
         raise BadInputError(f"--wall-heat needs a chemofluidic Ch. II rig, got {rig_id!r}")
-    fit = fit_wall_heat([single_volume_run(log, rig, path.stem) for path, log in read], rig)
-    print(f"h = {fit.heat_transfer_coefficient:.4g} W/(m^2 K)  (area-scaled wall heat, rig {rig.name})")
-    for name, row in fit.runs.items():
-        print(f"  {name:32s} NRMSE ours {row['nrmse_wall_heat']:.3f}   eq. (44) {row['nrmse_eq44']:.3f}")
+    runs = [single_volume_run(log, rig, path.stem) for path, log in read]
+    if bed_from is not None and not bed_state:
+        raise BadInputError("--bed-from needs --bed-state")
+    if bed_state:
+        from pipeline.replay.identify_bed import fit_wall_heat_bed, print_fit
+
+        held = read_wall_heat(bed_from) if bed_from is not None else None
+        fit = fit_wall_heat_bed(runs, rig, held_bed=held, held_from=Path(bed_from).name if bed_from else "")
+        print_fit(fit, rig.name)
+    else:
+        fit = fit_wall_heat(runs, rig)
+        print(f"h = {fit.heat_transfer_coefficient:.4g} W/(m^2 K)  (area-scaled wall heat, rig {rig.name})")
+        for name, row in fit.runs.items():
+            print(f"  {name:32s} NRMSE ours {row['nrmse_wall_heat']:.3f}   eq. (44) {row['nrmse_eq44']:.3f}")
     path = write_wall_heat(fit, output, rig.name)
     print(f"wrote {path}")
     return 0

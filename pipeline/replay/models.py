@@ -465,3 +465,8 @@ def _replay_wall_heat(result: ReplayResult, log: Log, rig: ChemofluidicRig, kind
     if name in result.metrics:
         result.metrics[name].update(model="area-scaled wall heat Q = h A_w (T - T_w) (ours)",
                                     heat_transfer_coefficient=model.heat_transfer_coefficient, source=path.name)
+        if model.has_bed_state:  # identify --wall-heat --bed-state (pipeline.replay.identify_bed)
+            result.metrics[name].update(
+                model="wall heat Q = (h A_w + G_0)(T - T_w) and catalyst-bed state (ours)",
+                wall_conductance=model.wall_conductance, bed_heat_capacity=model.bed_heat_capacity,
+                bed_conductance=model.bed_conductance, bed_initial_temperature=model.bed_initial_temperature)
