@@ -296,8 +296,11 @@ def _steam_family(chosen: Sequence[Family], summaries: dict[str, dict[str, Any]]
     family = next((f for f in chosen if f.id == FAMILY_ID), None)
     if family is None:
         return {}
+    from pipeline.book.steam_reservoir import reservoir_log_near
+
     by_experiment = add_steam_metrics(summaries, records, family.all_datasets)
-    return {FAMILY_ID: steam_section(by_experiment)}
+    reservoir = reservoir_log_near([Path(r.source) for r in records.values()])
+    return {FAMILY_ID: steam_section(by_experiment, reservoir_source=reservoir)}
 
 
 def reproduce(outdir: str | os.PathLike, datasets_dir: str | os.PathLike = Path("datasets"), *, workers: int = 2,

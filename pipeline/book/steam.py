@@ -5,7 +5,8 @@ duration) drive :func:`pipeline.replay.steam_vessel.simulate_vessel_fill` with b
 adiabatic wall and on the area-scaled wall law with the identified h (``replay/wall_heat_ch2_vessel.toml``);
 tank pressure the rig's nominal 690 kPa gauge for both.  The numbers go into the run's summary (in memory,
 ``metrics.real_steam``) so that ``claims.toml`` scores them like every other claim, and into an HTML
-section (table, figure, the Ch. IV paragraph) shown on the family page.  Nothing is typed: every number on
+section (table, figure, the Ch. IV reservoir section of :mod:`pipeline.book.steam_reservoir`) shown on the
+family page.  Nothing is typed: every number on
 the page is computed here.
 """
 
@@ -18,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FAMILY_ID", "add_steam_metrics", "steam_metrics", "steam_section", "reservoir_paragraph"]
+__all__ = ["FAMILY_ID", "add_steam_metrics", "steam_metrics", "steam_section"]
 
 FAMILY_ID = "II-steam"
 #: Tolerance of the book's fills (the tests use the module default 1e-8).
@@ -90,44 +91,6 @@ def add_steam_metrics(summaries: dict[str, dict[str, Any]], records: Mapping[str
     return by_experiment
 
 
-def reservoir_paragraph() -> str:
-    """What changes for the Ch. IV reservoir (75 cm3 at the 1.3 MPa set point), computed."""
-    from pipeline.physics.params import load_rig
-    from pipeline.physics.real_steam import adiabatic_decomposition_temperature_real
-    from pipeline.physics.thermochem import MOLAR_MASS_H2O, MOLAR_MASS_O2, heat_of_decomposition, \
-        product_mass_fractions
-    from CoolProp.CoolProp import PropsSI
-
-    rig = load_rig("ch4_centralized")
-    prop = rig.propellant
-    from pipeline.emulate.chemofluidic import RESERVOIR_SET_POINT
-
-    p_set = RESERVOIR_SET_POINT
-    x_w, x_o2 = product_mass_fractions(prop.mass_fraction_h2o2)
-    y_w = (x_w / MOLAR_MASS_H2O) / (x_w / MOLAR_MASS_H2O + x_o2 / MOLAR_MASS_O2)
-    p_w = y_w * p_set
-    t_sat = PropsSI("T", "P", p_w, "Q", 1.0, "Water")
-    t_exit = adiabatic_decomposition_temperature_real(prop.mass_fraction_h2o2, p_set, prop.inlet_temperature,
-                                                      heat_loss_fraction=prop.catalyst_heat_loss,
-                                                      liquid_specific_heat=prop.specific_heat)
-    gas = rig.products.gas
-    h_model = (prop.specific_heat * (prop.inlet_temperature - 273.15)
-               + (1 - prop.catalyst_heat_loss) * heat_of_decomposition(prop.mass_fraction_h2o2))
-    t_model = (gas.gamma - 1.0) * h_model / gas.gas_constant
-    return (f"At the Ch. IV reservoir's {p_set / 1e6:.1f} MPa set point the steam's partial pressure is "
-            f"{p_w / 1e6:.2f} MPa (mole fraction {y_w:.3f}), whose saturation temperature is {t_sat:.1f} K. "
-            f"The real-steam pack exit temperature there (70 %, T_in {prop.inlet_temperature:.2f} K, k_cat "
-            f"{prop.catalyst_heat_loss:g}) is {t_exit:.1f} K, {t_exit - t_sat:.1f} K above saturation: the products "
-            f"arrive barely superheated, and any heat the 75 cm3 reservoir loses to its wall condenses steam at "
-            f"once, so the reservoir pressure falls faster than an ideal gas's and the pressure gained per 10 ms "
-            f"pulse is smaller than the predictor of Ch. IV eqs. (9)-(12) assumes (it integrates the "
-            f"dissertation's balance, whose adiabatic gas temperature in a filled vessel is {t_model:.0f} K). "
-            "The predictor's gain (pressure per kg) would be too high by about the ratio measured on the vessel "
-            "runs above, and its exhaust term too: the 440 K valve gas temperature of the rig files is below "
-            "that saturation temperature, i.e. wet steam at the 4-way valve. Not built here: a Ch. IV reservoir "
-            "and chambers on the real-steam state (the observers and the SMC integrate the dissertation's eq. 6).")
-
-
 def _figure_uri(series: Mapping[str, Any], experiment: str) -> str:
     from matplotlib.figure import Figure
 
@@ -147,8 +110,11 @@ def _figure_uri(series: Mapping[str, Any], experiment: str) -> str:
     return png_data_uri(fig, dpi=90)
 
 
-def steam_section(by_experiment: Mapping[str, Mapping[str, Any]]) -> str:
-    """The HTML shown on the II-steam page below the generic claim table."""
+def steam_section(by_experiment: Mapping[str, Mapping[str, Any]], reservoir_source: Path | None = None) -> str:
+    """The HTML shown on the II-steam page below the generic claim table; ``reservoir_source``: the Ch. IV log
+    whose operating point the reservoir section uses (:mod:`pipeline.book.steam_reservoir`; None: not computed)."""
+    from pipeline.book.steam_reservoir import reservoir_metrics, reservoir_section
+
     rows = []
     for exp in sorted(by_experiment):
         m = by_experiment[exp]
@@ -207,4 +173,4 @@ def steam_section(by_experiment: Mapping[str, Mapping[str, Any]]) -> str:
         "(diss. / steam)</th><th>propellant [g] (diss. / steam)</th><th>real steam condensation</th></tr></thead>"
         f"<tbody>{''.join(rows)}</tbody></table>"
         f"{figures}"
-        f"<h2>What changes for the Ch. IV reservoir</h2><p>{html.escape(reservoir_paragraph())}</p>")
+        + reservoir_section(reservoir_metrics(reservoir_source) if reservoir_source is not None else None))
