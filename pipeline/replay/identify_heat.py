@@ -6,7 +6,9 @@ log h, scipy ``minimize_scalar``; the replay is ~20 ms per 10 s run).  The disse
 replay is reported beside it on the same runs.  ``write_wall_heat`` writes the result as TOML
 (value, unit, source: the logs and their sha256), read back by :func:`read_wall_heat`.
 
-Used by ``python -m pipeline identify LOG --wall-heat [--with LOG ...] -o FILE`` (docs/IDENTIFICATION.md).
+Used by ``python -m pipeline identify LOG --wall-heat [--also LOG ...] -o FILE`` (docs/IDENTIFICATION.md);
+``--bed-state`` fits h jointly with the lumped wall conductance and the catalyst-bed state
+(:mod:`pipeline.replay.identify_bed`), whose keys the file then carries (:data:`BED_KEYS`).
 """
 
 from __future__ import annotations

@@ -10,6 +10,11 @@ temperature T_w as states so that the loss can follow the gas temperature
     dm/dt   = mdot_D - H_out / (c_p T_up)
     C_w dT_w/dt = Q - G_o (T_w - T_amb)          (C_w = 0: T_w = T_amb)
 
+with, optionally (``identify --wall-heat --bed-state``, :mod:`pipeline.replay.identify_bed`), a lumped
+wall conductance G_0 added to h A_w and the catalyst bed's temperature as a state
+(:mod:`pipeline.physics.catalyst_bed`): C_b dT_b/dt = k_cat Q_D - G_b (T_b - T_amb), T_b the T of
+eq. (23); C_b = 0 (default) keeps eq. (23) at the rig's fixed ``catalyst_temperature``.
+
 H_in, mdot_D: the catalyst pack of eqs. (19)-(23), (27), (33) at the rig's catalyst temperature;
 H_out: the exhaust orifice of eq. (52) carrying the product enthalpy of eq. (43), as in the
 dissertation's model.  The mass each enthalpy flow carries is H / (c_p T_up) at the upstream gas
