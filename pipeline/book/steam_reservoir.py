@@ -78,7 +78,7 @@ def _startup_charge(rig, p_op: float) -> dict[str, float]:
     return out
 
 
-def reservoir_metrics(source: Path) -> dict[str, Any]:  # long: one flat list of the section's numbers
+def reservoir_metrics(source: Path) -> dict[str, Any]:
     """Both models at the operating point of the Ch. IV log ``source`` (module doc); SI."""
     from pipeline.control.reservoir import inlet_open_flow, reservoir_gain
     from pipeline.ingest import read_log
