@@ -43,38 +43,60 @@ HOURS = 8.0
 SKIP_SECONDS = 2.0
 
 
-def tiled_dataset(workdir: Path, experiment: str, duration: float) -> tuple[Path, float]:
-    """(cached tiled log of ``duration`` s built from ``datasets/<experiment>.mcap``, build seconds now)."""
-    from pipeline.ingest import read_log
-    from pipeline.logformat.derived import write_derived_mcap
+#: Window length of the streaming run of every lab-day log [s] (``batch --chunk-seconds``).
+CHUNK_SECONDS = 60.0
 
-    path = workdir / f"labday_{experiment}_{duration:g}s_v{__version__}.mcap"
+
+def tiled_dataset(workdir: Path, experiment: str, duration: float) -> tuple[Path, float]:
+    """(cached tiled log of ``duration`` s built from ``datasets/<experiment>.mcap``, build seconds now).
+
+    Times ``i / rate`` with the rate rounded to whole Hz (:data:`pipeline.bench.longlog.TILER_VERSION` 2:
+    the median interval of the segment, 5.5e-13 s short of 1 ms, put long logs off the 1 kHz grid and the
+    streaming run fell back to whole-log); written block by block
+    (:func:`pipeline.logformat.derived.write_derived_mcap_blocks`), so a long log never exists as arrays.
+    """
+    from pipeline.bench.longlog import BLOCK_ROWS, TILER_VERSION
+    from pipeline.ingest import read_log
+    from pipeline.log import CHANNELS
+    from pipeline.logformat.derived import write_derived_mcap_blocks
+
+    path = workdir / f"labday_{experiment}_{duration:g}s_v{__version__}_t{TILER_VERSION}.mcap"
     if path.is_file():
         return path, 0.0
     start = time.perf_counter()
     log = read_log(DATASETS / f"{experiment}.mcap")
     t = log.time
     dt = float(np.median(np.diff(t)))
+    rate = float(round(1.0 / dt))  # the rig's whole-Hz rate (1 kHz)
     a = int(np.searchsorted(t, t[0] + SKIP_SECONDS))
     freq = float(log.metadata.get("frequency") or 0.0)
     length = t[-1] - t[a]
     if freq > 0:
         length = np.floor(length * freq) / freq
     b = a + int(round(length / dt))
-    n = int(round(duration / dt)) + 1
-    reps = -(-n // (b - a))
-    cols = {c: np.tile(log.channel(c)[a:b], reps)[:n] for c in log.data.columns}
+    n = int(round(duration * rate)) + 1
+    names = [c for c in CHANNELS if c in log.data.columns]
+    table = np.column_stack([log.channel(c)[a:b] for c in names])
     meta = {k: v for k, v in log.metadata.items() if isinstance(v, (str, int, float, bool))
             and k not in ("sha256", "source_file", "source_format")}
     meta.update(duration=float(duration), tracking_start=0.0,
                 tiled_from=f"datasets/{experiment}.mcap samples {a}..{b} repeated")
-    write_derived_mcap(cols, np.arange(n) * dt, path, meta, prefix="", format_name="pipeline-native-mcap",
-                       warnings=[], completeness="complete")
+
+    def blocks():
+        for lo in range(0, n, BLOCK_ROWS):
+            rows = np.arange(lo, min(lo + BLOCK_ROWS, n))
+            yield rows / rate, table[rows % (b - a)]
+
+    tmp = path.with_name(path.name + ".part")
+    write_derived_mcap_blocks(names, blocks(), tmp, meta, prefix="", format_name="pipeline-native-mcap",
+                              warnings=[], completeness="complete")
+    os.replace(tmp, path)  # a build cut short never leaves a cached log
     return path, time.perf_counter() - start
 
 
 def run_labday_benchmark(workdir: str | os.PathLike, scale: float = 1.0 / 8, workers: int = 2,
-                         scheduler: str | None = None, report: bool = True) -> dict[str, Any]:
+                         scheduler: str | None = None, report: bool = True,
+                         chunk_seconds: float | None = CHUNK_SECONDS) -> dict[str, Any]:
     """Build (cached) and batch the lab day at ``scale`` (module docstring); a JSON-ready dict."""
     from pipeline.batch import BatchOptions, run_batch
 
@@ -89,7 +111,7 @@ def run_labday_benchmark(workdir: str | os.PathLike, scale: float = 1.0 / 8, wor
     out = folder / f"out_{scale:g}"
     start = time.perf_counter()
     result = run_batch([logs], out, BatchOptions(workers=workers, scheduler=scheduler, report=report, force=True,
-                                                 progress="none"))
+                                                 chunk_seconds=chunk_seconds, progress="none"))
     wall = time.perf_counter() - start
     records = [{"file": r.get("name"), "state": r.get("state"), "status": r.get("status"),
                 "seconds": r.get("seconds"), "peak_rss_bytes": r.get("peak_rss_bytes"),
@@ -98,7 +120,7 @@ def run_labday_benchmark(workdir: str | os.PathLike, scale: float = 1.0 / 8, wor
     samples = int(round(duration * 1000)) + 1
     return {"benchmark": "labday", "scale": float(scale), "rigs": len(RIGS), "hours_per_rig": HOURS * float(scale),
             "samples_per_log": samples, "total_samples": samples * len(RIGS), "workers": workers,
-            "scheduler": scheduler, "report": report, "build_seconds": built, "batch_seconds": wall,
+            "scheduler": scheduler, "report": report, "chunk_seconds": chunk_seconds, "build_seconds": built, "batch_seconds": wall,
             "batch_status": result.status, "logs": records,
             "max_peak_rss_bytes": max(peaks) if peaks else None,
             "samples_per_second": samples * len(RIGS) / wall if wall > 0 else None,
