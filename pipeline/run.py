@@ -48,6 +48,7 @@ from pipeline.log import CHANNELS, Log
 from pipeline.options import RunOptions
 from pipeline.outputs import guarded_output, install_outputs
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig, load_rig
+from pipeline.report.envelopes import ENVELOPES_NAME  # written by the streaming run (its figure envelopes)
 from pipeline.summary_schema import SCHEMA_VERSION, SUMMARY_KEYS, validate_summary
 from pipeline.summary_schema import clean_json as _clean
 
@@ -56,7 +57,7 @@ PARQUET_NAME = "derived.parquet"
 MCAP_NAME = "derived.mcap"
 REPORT_NAME = "report.html"
 #: Every file a run may write into OUT (a rerun removes those it does not rewrite).
-RUN_OUTPUTS = (SUMMARY_NAME, PARQUET_NAME, MCAP_NAME, REPORT_NAME)
+RUN_OUTPUTS = (SUMMARY_NAME, PARQUET_NAME, MCAP_NAME, REPORT_NAME, ENVELOPES_NAME)
 #: Channel groups written to the derived MCAP.
 DERIVED_GROUPS = ("condition", "observer", "replay")
 

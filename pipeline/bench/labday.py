@@ -45,6 +45,9 @@ SKIP_SECONDS = 2.0
 
 #: Window length of the streaming run of every lab-day log [s] (``batch --chunk-seconds``).
 CHUNK_SECONDS = 60.0
+#: zstd level of the built logs: 3, not the derived writer's 9 (at 9 compression was most of a build's
+#: time: ~12 CPU-s per 120 s of log here, so ~6 min per 1-hour log under load).  Any level reads the same.
+BUILD_ZSTD_LEVEL = 3
 
 
 def tiled_dataset(workdir: Path, experiment: str, duration: float) -> tuple[Path, float]:
@@ -60,7 +63,7 @@ def tiled_dataset(workdir: Path, experiment: str, duration: float) -> tuple[Path
     from pipeline.log import CHANNELS
     from pipeline.logformat.derived import write_derived_mcap_blocks
 
-    path = workdir / f"labday_{experiment}_{duration:g}s_v{__version__}_t{TILER_VERSION}.mcap"
+    path = workdir / f"labday_{experiment}_{duration:g}s_v{__version__}_t{TILER_VERSION}_z{BUILD_ZSTD_LEVEL}.mcap"
     if path.is_file():
         return path, 0.0
     start = time.perf_counter()
@@ -87,10 +90,8 @@ def tiled_dataset(workdir: Path, experiment: str, duration: float) -> tuple[Path
             rows = np.arange(lo, min(lo + BLOCK_ROWS, n))
             yield rows / rate, table[rows % (b - a)]
 
-    tmp = path.with_name(path.name + ".part")
-    write_derived_mcap_blocks(names, blocks(), tmp, meta, prefix="", format_name="pipeline-native-mcap",
-                              warnings=[], completeness="complete")
-    os.replace(tmp, path)  # a build cut short never leaves a cached log
+    write_derived_mcap_blocks(names, blocks(), path, meta, prefix="", format_name="pipeline-native-mcap",
+                              warnings=[], completeness="complete", level=BUILD_ZSTD_LEVEL)  # atomic: temp + rename
     return path, time.perf_counter() - start
 
 

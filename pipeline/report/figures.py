@@ -23,7 +23,6 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from pipeline.kinds import SERVO_KINDS, SINGLE_VOLUME_KINDS
 from pipeline.report.plotting import (
@@ -50,7 +49,10 @@ from pipeline.report.plotting import (
     _valve_spans,
     envelope,
     load_derived,
+    load_plot_data,
+    make_trace,
 )
+from pipeline.report.envelopes import OBSERVER_CHANNELS
 from pipeline.report.tables import lookup
 
 __all__ = [
@@ -59,16 +61,10 @@ __all__ = [
     "ReportFigure",
     "envelope",
     "load_derived",
+    "load_plot_data",
     "report_figures",
 ]
 
-#: Observer name (summary metrics.observers) -> channel prefix of its chamber pressures in derived.parquet.
-OBSERVER_CHANNELS: dict[str, str] = {
-    "energy": "observer/energy/pressure_",
-    "force_error": "observer/force_error/pressure_",
-    "ukf": "observer/ukf/pressure_",
-    "onboard": "estimate/pressure_",
-}
 _OBSERVER_TITLES = {"energy": "energy-based observer", "force_error": "force-error observer",
                     "ukf": "UKF (baseline)", "onboard": "on-board observer (rig's estimate/*)"}
 
@@ -214,7 +210,7 @@ _REPLAY_UNITS = {"pressure": ("Pa", _P, "pressure [kPa abs]"), "mass_flow": ("kg
 
 def _replay_figure(summary: Mapping[str, Any], tr: _Trace, *, valves: bool) -> ReportFigure | None:
     """Each replay/* channel vs its measured (and truth) channel; valve openings shaded for Ch. II runs."""
-    channels = [c for c in tr.derived.columns if c.startswith("replay/")]
+    channels = [c for c in tr.columns if c.startswith("replay/")]
     if not channels:
         return None
     replay = lookup(summary, "metrics", "replay") or {}
@@ -385,7 +381,7 @@ def _observer_names(summary: Mapping[str, Any], tr: _Trace) -> list[str]:
     return sorted(names, key=lambda n: order.index(n) if n in order else len(order))
 
 
-def report_figures(summary: Mapping[str, Any], derived: pd.DataFrame, *,
+def report_figures(summary: Mapping[str, Any], derived: Any, *,
                    max_points: int = 2000) -> list[ReportFigure]:
     """The figures of one run, in report order, chosen by ``summary["experiment"]["kind"]``.
 
@@ -399,11 +395,12 @@ def report_figures(summary: Mapping[str, Any], derived: pd.DataFrame, *,
 
     Args:
         summary: the run's summary.json.
-        derived: :func:`load_derived` of the run folder.
+        derived: :func:`load_plot_data` of the run folder: :func:`load_derived`'s DataFrame, or a long
+            streamed run's envelopes (:mod:`pipeline.report.envelopes`, the same figures from bounded data).
         max_points: display budget per trace (:func:`envelope`).
     """
     kind = lookup(summary, "experiment", "kind")
-    tr = _Trace(derived, max_points)
+    tr = make_trace(derived, max_points)
     builders: list[Callable[[], ReportFigure | None]]
     observers = [lambda n=n: _observer_figure(summary, tr, n) for n in _observer_names(summary, tr)]
     if kind in SERVO_KINDS:

@@ -142,6 +142,16 @@ def load_derived(run_dir: Path) -> pd.DataFrame:
     return frame
 
 
+def load_plot_data(run_dir: Path) -> Any:
+    """What the figures are drawn from: ``envelopes.parquet`` when the run wrote it (a long, streamed log:
+    bounded, :mod:`pipeline.report.envelopes`), else :func:`load_derived` (short logs, as before)."""
+    from pipeline.report.envelopes import ENVELOPES_NAME, load_envelopes
+
+    if (Path(run_dir) / ENVELOPES_NAME).is_file():
+        return load_envelopes(Path(run_dir))
+    return load_derived(run_dir)
+
+
 # ---------------------------------------------------------------------------------------------- helpers
 
 
@@ -188,17 +198,65 @@ class _Trace:
         self.max_points = max_points
         self.t = derived["time"].to_numpy(dtype=float) if "time" in derived else np.zeros(0)
 
+    @property
+    def columns(self) -> list[str]:
+        return [str(c) for c in self.derived.columns]
+
     def has(self, *names: str) -> bool:
         return all(n in self.derived.columns for n in names)
 
     def values(self, name: str) -> np.ndarray:
         return self.derived[name].to_numpy(dtype=float)
 
-    def plot(self, ax: Any, y_si: np.ndarray, si: str, unit: str, label: str, style: Mapping[str, Any]) -> None:
-        # at most one min/max pair per pixel column of the axes: more is invisible and only costs drawing time
+    def budget(self, ax: Any) -> int:
+        """At most one min/max pair per pixel column of the axes: more is invisible and only costs drawing time."""
         pixels = ax.get_position().width * ax.figure.get_figwidth() * ax.figure.dpi
-        t, y = envelope(self.t, y_si, max(2, min(self.max_points, 2 * math.ceil(pixels))))
+        return max(2, min(self.max_points, 2 * math.ceil(pixels)))
+
+    def plot(self, ax: Any, y_si: np.ndarray, si: str, unit: str, label: str, style: Mapping[str, Any]) -> None:
+        t, y = envelope(self.t, y_si, self.budget(ax))
         ax.plot(t, y * _factor(si, unit), label=label, **style)
+
+
+@dataclass(frozen=True)
+class _EnvelopeSeries:
+    """A series of an envelope file by name; ``a - b`` names the difference series the streaming run stored."""
+
+    name: str
+
+    def __sub__(self, other: _EnvelopeSeries) -> _EnvelopeSeries:
+        from pipeline.report.envelopes import difference_name
+
+        return _EnvelopeSeries(difference_name(self.name, other.name))
+
+
+class _EnvelopeTrace(_Trace):
+    """:class:`_Trace` over ``envelopes.parquet`` (:class:`pipeline.report.envelopes.Envelopes`): the same
+    figures, drawn from the stored per-bin minima and maxima instead of every sample."""
+
+    def __init__(self, envelopes: Any, max_points: int) -> None:
+        self.envelopes = envelopes
+        self.max_points = max_points
+        self.t = np.array([envelopes.t_first, envelopes.t_last])  # first / last sample time (figure marks)
+
+    @property
+    def columns(self) -> list[str]:
+        return self.envelopes.columns
+
+    def has(self, *names: str) -> bool:
+        return all(n in self.envelopes.series for n in names)
+
+    def values(self, name: str) -> Any:
+        return _EnvelopeSeries(name)
+
+    def plot(self, ax: Any, y_si: Any, si: str, unit: str, label: str, style: Mapping[str, Any]) -> None:
+        t, y = self.envelopes.points(y_si.name, self.budget(ax))
+        ax.plot(t, y * _factor(si, unit), label=label, **style)
+
+
+def make_trace(data: Any, max_points: int) -> _Trace:
+    """The trace source of :func:`load_plot_data`'s result: a derived DataFrame or an envelope file."""
+    return _Trace(data, max_points) if isinstance(data, pd.DataFrame) else _EnvelopeTrace(data, max_points)
 
 
 def _legend(ax: Any, **kw: Any) -> None:
@@ -211,7 +269,7 @@ def _time_label(ax: Any) -> None:
 
 def _valve_spans(ax: Any, tr: _Trace, name: str, color: str, label: str) -> bool:
     """Shade where the valve command ``name`` is open (> 0.5; full-resolution edges); True if any."""
-    if not tr.has(name):
+    if not tr.has(name) or isinstance(tr, _EnvelopeTrace):  # valve shading: Ch. II kinds, which never stream
         return False
     is_open = tr.values(name) > 0.5
     if not is_open.any():

@@ -206,7 +206,8 @@ def render_notebook(template: Path, parameters: Mapping[str, Any], output_html: 
 
 
 def render_report(run_dir: Path, output_html: Path | None = None, *, timeout: float = 120) -> Path:
-    """The per-run report: ``report/notebooks/run_report.ipynb`` over ``run_dir`` (summary.json + derived.parquet).
+    """The per-run report: ``report/notebooks/run_report.ipynb`` over ``run_dir`` (summary.json + derived.parquet,
+    or envelopes.parquet when a streamed run wrote it: :mod:`pipeline.report.envelopes`).
 
     Args:
         run_dir: a folder written by ``run`` (its ``summary.json`` and ``derived.parquet`` are read).

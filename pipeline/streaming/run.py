@@ -28,8 +28,9 @@ channel (friction map), a sweep reference (Welch frequency response) or a
 sensors/observer partner that is not a native MCAP (a native one's tracking is
 read window by window, :func:`pipeline.streaming.metrics.partner_pair`).
 The UKF does not stream (its covariance state is not carried): skipped with
-a reason.  The HTML report reads derived.parquet whole: with ``report`` on,
-a warning says so (use ``--no-report`` on long logs).
+a reason.  The HTML report's figures are drawn from ``envelopes.parquet``
+(per-bin minima and maxima of every plotted series over the whole log,
+:mod:`pipeline.streaming.envelopes`), never from derived.parquet read whole.
 """
 
 from __future__ import annotations

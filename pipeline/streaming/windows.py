@@ -315,6 +315,8 @@ class WindowRun:
         from pipeline import __version__
         from pipeline.logformat import write_json_atomic
         from pipeline.outputs import install_outputs
+        from pipeline.report.envelopes import ENVELOPES_NAME
+        from pipeline.streaming.envelopes import EnvelopeAccumulator
         from pipeline.streaming.writers import ParquetRows, write_derived_mcap_windows
         from pipeline.summary_schema import SCHEMA_VERSION, clean_json, validate_summary
 
@@ -324,13 +326,17 @@ class WindowRun:
         tag = {"schema_version": SCHEMA_VERSION, "software_version": __version__,
                "source_sha256": str(md.get("sha256")), "experiment": str(md.get("experiment"))}
         parquet = ParquetRows(tmp / PARQUET_NAME, tag)
-        writing = {"parquet": 0.0}
+        envelopes = EnvelopeAccumulator(self.n)  # the report's figures from bounded data (report/envelopes.py)
+        writing = {"parquet": 0.0, "envelopes": 0.0}
 
         def written():
             for frame in self.frames():
                 start = _time.perf_counter()
                 parquet.write(frame)
                 writing["parquet"] += _time.perf_counter() - start
+                start = _time.perf_counter()
+                envelopes.feed(frame)
+                writing["envelopes"] += _time.perf_counter() - start
                 yield frame
 
         started = _time.perf_counter()
@@ -349,15 +355,20 @@ class WindowRun:
             for _ in frames:
                 pass
         parquet.close()
+        start = _time.perf_counter()
+        envelopes.write(tmp / ENVELOPES_NAME, {c: CHANNELS[c].unit for c in CHANNELS}, tag)
+        writing["envelopes"] += _time.perf_counter() - start
         total = _time.perf_counter() - started
         stages = sum(self.timings[k] for k in ("ingest", "condition", "observe", "audit", "replay", "tracking"))
         self.timings["write_parquet"] = writing["parquet"]
+        self.timings["write_envelopes"] = writing["envelopes"]
         if o.write_mcap:
-            self.timings["write_mcap"] = max(total - stages - writing["parquet"], 0.0)
+            self.timings["write_mcap"] = max(total - stages - writing["parquet"] - writing["envelopes"], 0.0)
         self.timings["write_outputs"] = max(total - stages, 0.0)
         analysis = self.analysis()
         outputs = {"summary": SUMMARY_NAME, "derived_parquet": PARQUET_NAME,
-                   "derived_mcap": MCAP_NAME if o.write_mcap else None, "report": REPORT_NAME if o.report else None}
+                   "derived_mcap": MCAP_NAME if o.write_mcap else None, "report": REPORT_NAME if o.report else None,
+                   "envelopes": ENVELOPES_NAME}
         summary = clean_json(analysis.summary(outputs, dict(self.timings)))
         validate_summary(summary)
         write_json_atomic(summary, tmp / SUMMARY_NAME)
@@ -368,7 +379,7 @@ class WindowRun:
             start = _time.perf_counter()
             render_report(tmp, tmp / REPORT_NAME)
             report_seconds = _time.perf_counter() - start
-        files = [PARQUET_NAME] + ([MCAP_NAME] if o.write_mcap else []) + ([REPORT_NAME] if o.report else []) \
+        files = [PARQUET_NAME, ENVELOPES_NAME] + ([MCAP_NAME] if o.write_mcap else []) + ([REPORT_NAME] if o.report else []) \
             + [SUMMARY_NAME]
         paths = install_outputs(tmp, out, files, names["known"], SUMMARY_NAME)
         return analysis.status, summary, paths, report_seconds
@@ -460,9 +471,6 @@ class WindowRun:
             metrics["peak_pressure"] = self.peak
         if self.reservoir is not None:
             metrics["reservoir"] = self.reservoir.result()
-        if o.report:
-            warnings.append("streaming: the HTML report reads derived.parquet whole (its memory grows with the log); "
-                            "use --no-report on long logs")
         return metrics, warnings
 
     def analysis(self):
