@@ -14,11 +14,17 @@ files are native MCAP (:func:`pipeline.logformat.derived.write_derived_mcap`, no
 cached in ``workdir`` under a name carrying the experiment, the duration and
 the software version; building them is timed separately and not counted.
 
+Every log runs on the streaming path (``batch`` with ``chunk_seconds`` =
+:data:`CHUNK_SECONDS`, = ``run --chunk-seconds 60``: bounded memory, the
+report drawn from ``envelopes.parquet``); a log that falls back to whole-log is
+flagged (``streamed: false``, the summary's "streaming: not used" warning).
+
 Reported: the batch wall time, each log's seconds and peak RSS (the batch
-worker's ``ru_maxrss`` after the log, from the batch records), and the
-extrapolation to ``S = 1`` (time x 1/S at the measured scaling exponent 1,
-:mod:`pipeline.bench.scaling`; peak RSS likewise, since ingest and the
-output writers still hold the whole log, docs/LONG_LOGS.md).
+worker's VmHWM, reset before each log, from the batch records; the report's
+kernel is a child process and is not in it), and the extrapolation to
+``S = 1``: time x 1/S (linear in the samples, docs/LONG_LOGS.md); peak RSS
+the largest measured when every log streamed (bounded, not proportional to
+the log), else x 1/S (an upper bound).
 """
 
 from __future__ import annotations
@@ -116,7 +122,9 @@ def run_labday_benchmark(workdir: str | os.PathLike, scale: float = 1.0 / 8, wor
     wall = time.perf_counter() - start
     records = [{"file": r.get("name"), "state": r.get("state"), "status": r.get("status"),
                 "seconds": r.get("seconds"), "peak_rss_bytes": r.get("peak_rss_bytes"),
-                "error": (r.get("error") or {}).get("message")} for r in result.summary["logs"]]
+                "error": (r.get("error") or {}).get("message"),
+                "streamed": not any("streaming: not used" in w for w in r.get("warnings") or [])}
+               for r in result.summary["logs"]]
     peaks = [r["peak_rss_bytes"] for r in records if r["peak_rss_bytes"]]
     samples = int(round(duration * 1000)) + 1
     return {"benchmark": "labday", "scale": float(scale), "rigs": len(RIGS), "hours_per_rig": HOURS * float(scale),
@@ -126,7 +134,11 @@ def run_labday_benchmark(workdir: str | os.PathLike, scale: float = 1.0 / 8, wor
             "max_peak_rss_bytes": max(peaks) if peaks else None,
             "samples_per_second": samples * len(RIGS) / wall if wall > 0 else None,
             "extrapolated_s1_seconds": wall / float(scale),
-            "extrapolated_s1_peak_rss_bytes": (max(peaks) / float(scale)) if peaks else None}
+            # the goal is per log ("every report in <= 15 minutes"): the slowest log's seconds x 1/S
+            "extrapolated_s1_log_seconds": max((r["seconds"] or 0.0) for r in records) / float(scale),
+            "all_streamed": all(r["streamed"] for r in records),
+            "extrapolated_s1_peak_rss_bytes": (max(peaks) if all(r["streamed"] for r in records)
+                                               else max(peaks) / float(scale)) if peaks else None}
 
 
 def format_benchmark(result: dict[str, Any]) -> str:
@@ -136,10 +148,14 @@ def format_benchmark(result: dict[str, Any]) -> str:
     for r in result["logs"]:
         rss = f"{r['peak_rss_bytes'] / 1e6:.0f} MB" if r["peak_rss_bytes"] else "-"
         lines.append(f"  {r['file']!s:60.60s} {r['state']!s:8s} {r['seconds'] or 0:8.1f} s  peak RSS {rss}"
-                     + (f"  {r['error']}" if r["error"] else ""))
+                     + ("" if r.get("streamed", True) else "  (whole-log: did not stream)")
+                 + (f"  {r['error']}" if r["error"] else ""))
     lines.append(f"batch {result['batch_seconds']:.1f} s ({result['samples_per_second'] / 1e3:.0f} k samples/s); "
-                 f"extrapolated to S = 1: {result['extrapolated_s1_seconds'] / 60:.0f} min, peak RSS per worker "
-                 f"{(result['extrapolated_s1_peak_rss_bytes'] or 0) / 1e9:.1f} GB (absolute peak x 1/S: an upper bound)")
+                 f"extrapolated to S = 1: {result['extrapolated_s1_seconds'] / 60:.0f} min, the slowest log "
+                 f"{result.get('extrapolated_s1_log_seconds', 0.0) / 60:.0f} min, peak RSS per worker "
+                 f"{(result['extrapolated_s1_peak_rss_bytes'] or 0) / 1e9:.1f} GB "
+                 + ("(every log streamed: bounded, the largest measured)" if result.get("all_streamed")
+                    else "(absolute peak x 1/S: an upper bound)"))
     return "\n".join(lines)
 
 
