@@ -75,23 +75,22 @@ class RunResult:
 
 # ------------------------------------------------------------------------------------------- parquet
 
-def write_derived_parquet(frame: pd.DataFrame, path: str | os.PathLike, metadata: dict[str, str]) -> Path:
-    """``frame`` (index = time [s]) as Parquet with a ``time`` column; units and ``metadata`` in the schema metadata."""
-    import json
+def write_derived_parquet(frame: pd.DataFrame, path: str | os.PathLike, metadata: dict[str, str],
+                          groups: tuple[str, ...] = DERIVED_GROUPS) -> Path:
+    """``frame`` (index = time [s]) as Parquet with a ``time`` column; units and ``metadata`` in the schema metadata.
 
-    import pyarrow as pa
+    :func:`pipeline.logformat.derived.derived_parquet_table` (the ``groups`` columns at derived.mcap's
+    decimals), :data:`~pipeline.logformat.derived.PARQUET_OPTIONS`, row groups of
+    :data:`~pipeline.logformat.derived.PARQUET_ROW_GROUP_ROWS` (the streaming writer's, same bytes).
+    """
     import pyarrow.parquet as pq
 
     from pipeline.logformat import atomic_output
+    from pipeline.logformat.derived import PARQUET_OPTIONS, PARQUET_ROW_GROUP_ROWS, derived_parquet_table
 
-    table = pa.Table.from_pandas(frame.reset_index(names="time"), preserve_index=False)
-    units = {"time": "s", **{c: CHANNELS[c].unit for c in frame.columns if c in CHANNELS}}
-    meta = dict(table.schema.metadata or {})
-    meta.update({b"pipeline.units": json.dumps(units, sort_keys=True).encode(),
-                 **{f"pipeline.{k}".encode(): str(v).encode() for k, v in metadata.items()}})
-    table = table.replace_schema_metadata(meta)
+    table = derived_parquet_table(frame, metadata, groups)
     with atomic_output(path) as stream:
-        pq.write_table(table, stream, compression="zstd")
+        pq.write_table(table, stream, row_group_size=PARQUET_ROW_GROUP_ROWS, **PARQUET_OPTIONS)
     return Path(path)
 
 
@@ -115,10 +114,11 @@ def _write_data_files(analysis: Analysis, tmp: Path, tag: dict[str, str], timing
             start = _time.perf_counter()
             mcap_cols = {c: frame[c].to_numpy(dtype=float) for c in frame.columns
                          if c.split("/", 1)[0] in DERIVED_GROUPS}
-            from pipeline.logformat.derived import write_derived_mcap
+            from pipeline.logformat.derived import DERIVED_ZSTD_LEVEL, write_derived_mcap
 
             write_derived_mcap(mcap_cols, analysis.log.time, tmp / MCAP_NAME,
-                               {**tag, "rig": analysis.rig.name, "source_file": analysis.source.name})
+                               {**tag, "rig": analysis.rig.name, "source_file": analysis.source.name},
+                               level=DERIVED_ZSTD_LEVEL)
             timings["write_mcap"] = _time.perf_counter() - start
         timings["write_parquet"] = job.result()
 

@@ -128,6 +128,7 @@ def test_derived_parquet(runs):
 
 
 def test_derived_mcap_is_valid_and_matches_the_parquet(runs):
+    import pyarrow.parquet as pq
     from mcap.reader import make_reader
 
     _, out = runs["chemo_sine_1hz_sensors.mcap"]
@@ -145,11 +146,13 @@ def test_derived_mcap_is_valid_and_matches_the_parquet(runs):
     assert topics == {f"/derived/{c}" for c in df.columns if c.split("/")[0] in ("condition", "observer", "replay")}
     assert meta["pipeline.logformat"]["topic_prefix"] == "/derived"
     assert summary.statistics.message_count == n_messages
+    decimals = json.loads(pq.read_schema(out / PARQUET_NAME).metadata[b"pipeline.decimals"])
     for topic, v in values.items():
         name = topic[len("/derived/"):]
-        step = 10.0 ** -DERIVED_DECIMALS[CHANNELS[name].unit]
-        assert np.max(np.abs(np.array(v) - df[name].to_numpy())) <= 0.5 * step * (1 + 1e-6) + 1e-9 * np.max(
-            np.abs(v))
+        assert decimals[name] == DERIVED_DECIMALS[CHANNELS[name].unit]
+        got = df[name].to_numpy()
+        # derived.parquet's computed channels are derived.mcap's values bit for bit (rounded_as_written)
+        np.testing.assert_array_equal(np.array(v), got[np.isfinite(got)], err_msg=name)
 
 
 def test_params_file_overrides_the_rig(tmp_path):

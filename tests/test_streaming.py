@@ -242,6 +242,36 @@ def test_streaming_run_equals_the_whole_log_run(runs):
         assert np.max(np.abs(d1[col] - d0[col])) < 1e-6 * seg[key]["predicted_rms"], col  # far below the floor
     # the derived MCAP: the same messages in the same chunks, so the same bytes
     assert (folder / "whole" / "derived.mcap").read_bytes() == (folder / "stream" / "derived.mcap").read_bytes()
+    # derived.parquet: the computed channels at derived.mcap's decimals, the same row groups, so the same bytes
+    assert (folder / "whole" / "derived.parquet").read_bytes() == (folder / "stream" / "derived.parquet").read_bytes()
+
+
+def test_parquet_rows_window_by_window_give_the_whole_log_file(tmp_path):
+    """ParquetRows fed windows of any size (across row-group edges) writes write_derived_parquet's bytes."""
+    import pandas as pd
+
+    from pipeline.logformat.derived import PARQUET_ROW_GROUP_ROWS
+    from pipeline.run import write_derived_parquet
+    from pipeline.streaming.writers import ParquetRows
+
+    rng = np.random.default_rng(4)
+    n = 2 * PARQUET_ROW_GROUP_ROWS + 5001
+    frame = pd.DataFrame({"position": rng.standard_normal(n), "pressure_a": 2e5 + rng.standard_normal(n),
+                          "condition/velocity": 1e-2 * rng.standard_normal(n),
+                          "observer/energy/pressure_a": 2e5 + 10 * rng.standard_normal(n)},
+                         index=pd.Index(np.arange(n) * 1e-3, name="time"))
+    frame.iloc[100:130, 1] = np.nan
+    tags = {"experiment": "x", "schema_version": "1"}
+    whole = write_derived_parquet(frame, tmp_path / "whole.parquet", tags)
+    for sizes in ((60_000,), (4_000, 70_001, 1), (n,)):
+        rows = ParquetRows(tmp_path / "rows.parquet", tags)
+        edges = [0]
+        while edges[-1] < n:
+            edges.append(min(edges[-1] + sizes[(len(edges) - 1) % len(sizes)], n))
+        for a, b in zip(edges, edges[1:]):
+            rows.write(frame.iloc[a:b])
+        rows.close()
+        assert (tmp_path / "rows.parquet").read_bytes() == whole.read_bytes(), sizes
 
 
 def test_a_log_that_cannot_stream_falls_back_with_the_reason(tmp_path):

@@ -37,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["STATS_MEDIA_TYPE", "STATS_NAME", "STATS_VERSION", "chunk_digest", "merge_stats", "stats_attachment",
-           "value_range", "value_stats"]
+__all__ = ["STATS_MEDIA_TYPE", "STATS_NAME", "STATS_VERSION", "chunk_digest", "merge_stats", "number_stats",
+           "stats_attachment", "value_range", "value_stats"]
 
 #: Attachment name and media type of the stored statistics.
 STATS_NAME = "pipeline.inspect_stats.json"
@@ -94,6 +94,33 @@ def value_stats(texts: np.ndarray) -> dict[str, Any]:
         raise ValueError("number list did not parse back completely")
     low, high = value_range(values)
     return {"samples": int(values.size), "min": low, "max": high}
+
+
+def number_stats(values: np.ndarray, decimals: int | None, texts: np.ndarray) -> dict[str, Any]:
+    """:func:`value_stats` of ``texts`` = :func:`pipeline.logformat.texts.number_list` ``(values, decimals)``,
+    the same bits, from the values instead of parsing the texts back (parsing cost ~0.7 us per value).
+
+    Exact because of how the texts are made: shortest round-trip texts (``decimals`` None) parse back to
+    the values themselves; a fixed-decimal text is the integer ``k = rint(v * 10**d)`` with the point put
+    back, which a reader parses to the correctly rounded ``k / 10**d``, and that is what the IEEE division
+    of the exact integer ``k`` by the exact ``10**d`` (d <= 22) gives; division by a positive number keeps
+    the order, so min and max are those of ``k``.  ``"0.000"`` (k = 0, also for -0.0) parses to +0.0.
+    Values whose scaled integers are not exact in float64 (the ``"%.nf"`` fallback of ``number_list``)
+    are parsed back as before.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if values.size == 0:
+        return {"samples": 0, "min": None, "max": None}
+    if decimals is None:
+        low, high = value_range(values)
+        return {"samples": int(values.size), "min": low, "max": high}
+    scale = 10.0 ** int(decimals)
+    with np.errstate(over="ignore"):  # |v| * 10**d overflowing: the parsing path below
+        scaled = values * scale
+    if int(decimals) > 22 or not np.all(np.abs(scaled) < 2.0**53):
+        return value_stats(texts)
+    q = np.rint(scaled)
+    return {"samples": int(values.size), "min": float(q.min()) / scale + 0.0, "max": float(q.max()) / scale + 0.0}
 
 
 def stats_attachment(topics: dict[str, dict[str, Any]]):

@@ -30,7 +30,7 @@ import numpy as np
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS
 from pipeline.logformat.atomic import atomic_output
-from pipeline.logformat.inspect_stats import merge_stats, stats_attachment, value_stats
+from pipeline.logformat.inspect_stats import merge_stats, number_stats, stats_attachment
 from pipeline.logformat.layout import MCAP_PROFILE, channel_metadata, mcap_library
 from pipeline.logformat.texts import number_list
 
@@ -182,8 +182,9 @@ def _block_messages(time: np.ndarray, values: np.ndarray, stamps: np.ndarray, un
     for j, unit in enumerate(units):
         rows = np.flatnonzero(present[:, j])
         t_texts = shared_t if all_rows[j] else number_list(time[rows], digits("s"))
-        texts.append((t_texts, number_list(values[rows, j], digits(unit)), rows))
-        stats[j] = merge_stats(stats[j], value_stats(texts[-1][1][0]))
+        column = values[rows, j]
+        texts.append((t_texts, number_list(column, digits(unit)), rows))
+        stats[j] = merge_stats(stats[j], number_stats(column, digits(unit), texts[-1][1][0]))
     for stamp, j, a, b in _plan_messages(present, stamps, per_message):
         (tbuf, tstart), (vbuf, vstart), rows = texts[j]
         lo, hi = np.searchsorted(rows, [a, b])  # this block's samples of channel j

@@ -27,6 +27,12 @@ import math
 import numpy as np
 
 
+def sum_of_squares(e: np.ndarray) -> float:
+    """``sum(e**2)`` by numpy's own loop: ``np.dot`` goes to the threaded BLAS, whose ddot costs ~8 ms per
+    60 000-sample call on this loaded 2-core machine (thread hand-off; measured) against ~0.15 ms here."""
+    return float(np.einsum("i,i->", e, e))
+
+
 class ErrorStats:
     """max |e|, RMS, max e, min e and count of the finite samples fed."""
 
@@ -47,7 +53,7 @@ class ErrorStats:
                 return
             hi, lo = float(np.max(e)), float(np.min(e))
         self.count += int(e.size)
-        self.sum_sq += float(np.dot(e, e))
+        self.sum_sq += sum_of_squares(e)
         self.max_pos = max(self.max_pos, hi)
         self.min_neg = min(self.min_neg, lo)
         self.max_abs = max(self.max_abs, hi, -lo)
@@ -79,7 +85,7 @@ class PredictionStats:
         e = predicted[ok] - m
         self.count += int(e.size)
         self.sum += float(np.sum(e))
-        self.sum_sq += float(np.dot(e, e))
+        self.sum_sq += sum_of_squares(e)
         self.max_abs = max(self.max_abs, float(np.max(np.abs(e))))
         self.lo = min(self.lo, float(np.min(m)))
         self.hi = max(self.hi, float(np.max(m)))
@@ -314,4 +320,4 @@ def merged_ranges(ranges: list[list[float]], dt: float) -> list[list[float]]:
     return out
 
 
-__all__ = ["ErrorStats", "PredictionStats", "FirstEntry", "LagCorrelation", "SineFit", "merged_ranges"]
+__all__ = ["sum_of_squares", "ErrorStats", "PredictionStats", "FirstEntry", "LagCorrelation", "SineFit", "merged_ranges"]

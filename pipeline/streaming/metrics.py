@@ -23,7 +23,7 @@ import numpy as np
 
 from pipeline.observe.audit import ABSOLUTE_BAND, DEFAULT_HOLD, DEFAULT_MAX_LAG, DEFAULT_REST_VELOCITY, RELATIVE_BAND
 from pipeline.replay.tracking import _wrap_degrees
-from pipeline.streaming.accumulators import ErrorStats, FirstEntry, LagCorrelation, SineFit
+from pipeline.streaming.accumulators import ErrorStats, FirstEntry, LagCorrelation, SineFit, sum_of_squares
 
 
 class ChamberAudit:
@@ -121,7 +121,7 @@ class TrackingStream:
         e = actual[sel] - desired[sel]
         self.count += int(e.size)
         self.sum += float(np.sum(e))
-        self.sum_sq += float(np.dot(e, e))
+        self.sum_sq += sum_of_squares(e)
         self.max_abs = max(self.max_abs, float(np.max(np.abs(e))))
         if self.frequency and self.periods >= 1:
             fit = sel & (t >= self.fit_start)

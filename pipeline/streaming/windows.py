@@ -323,7 +323,7 @@ class WindowRun:
         o, md = self.options, self.metadata
         tag = {"schema_version": SCHEMA_VERSION, "software_version": __version__,
                "source_sha256": str(md.get("sha256")), "experiment": str(md.get("experiment"))}
-        parquet = ParquetRows(tmp / PARQUET_NAME, tag)
+        parquet = ParquetRows(tmp / PARQUET_NAME, tag, names["groups"])
         writing = {"parquet": 0.0}
 
         def written():

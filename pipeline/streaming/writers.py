@@ -1,12 +1,15 @@
 """derived.parquet and derived.mcap written window by window (the streaming run's outputs).
 
-- :class:`ParquetRows`: ``pyarrow.parquet.ParquetWriter``, one row group per
-  window, the schema and metadata of :func:`pipeline.run.write_derived_parquet`
-  (``time`` column, units, the run's tags);
+- :class:`ParquetRows`: ``pyarrow.parquet.ParquetWriter`` fed window by window,
+  the table of :func:`pipeline.logformat.derived.derived_parquet_table` (the
+  whole-log writer's: ``time`` column, units, the run's tags, the computed
+  channels at derived.mcap's decimals), rows buffered into row groups of
+  ``PARQUET_ROW_GROUP_ROWS`` as the whole-log writer cuts them, so the file
+  is the same bytes;
 - :func:`write_derived_mcap_windows`: the layout of
   :func:`pipeline.logformat.derived.write_derived_mcap` (native v2 under
-  ``/derived``, :data:`~pipeline.logformat.derived.DERIVED_DECIMALS`, zstd
-  level 9) fed by an iterator of windows: the official record writer
+  ``/derived``, :data:`~pipeline.logformat.derived.DERIVED_DECIMALS`,
+  ``DERIVED_ZSTD_LEVEL``) fed by an iterator of windows: the official record writer
   (:func:`pipeline.logformat.mcap_records.write_chunked_mcap`) pulls the
   messages of one window at a time.  Windows that start on a multiple of the
   1000 samples per message give the same messages, and so the same file, as
@@ -30,31 +33,45 @@ from pipeline.log import CHANNELS
 class ParquetRows:
     """derived.parquet by row groups (module docstring)."""
 
-    def __init__(self, path: str | os.PathLike, metadata: dict[str, str]) -> None:
+    def __init__(self, path: str | os.PathLike, metadata: dict[str, str],
+                 groups: tuple[str, ...] = ("condition", "observer", "replay")) -> None:
         self.path = Path(path)
         self.tags = metadata
+        self.groups = tuple(groups)
         self.writer = None
         self.schema = None
+        self.pending: list[Any] = []  # tables of rows not yet in a row group (< PARQUET_ROW_GROUP_ROWS)
+        self.rows = 0
+
+    def _flush(self, rows: int) -> None:
+        import pyarrow as pa
+
+        from pipeline.logformat.derived import PARQUET_ROW_GROUP_ROWS
+
+        # one contiguous table per row group, as the whole-log writer slices its table: the same pages
+        table = pa.concat_tables(self.pending).combine_chunks()
+        self.writer.write_table(table.slice(0, rows), row_group_size=PARQUET_ROW_GROUP_ROWS)
+        rest = table.slice(rows)
+        self.pending, self.rows = ([rest] if rest.num_rows else []), rest.num_rows
 
     def write(self, frame: pd.DataFrame) -> None:
-        import pyarrow as pa
         import pyarrow.parquet as pq
 
+        from pipeline.logformat.derived import PARQUET_OPTIONS, PARQUET_ROW_GROUP_ROWS, derived_parquet_table
+
+        table = derived_parquet_table(frame, self.tags, self.groups, self.schema)
         if self.writer is None:
-            table = pa.Table.from_pandas(frame.reset_index(names="time"), preserve_index=False)
-            units = {"time": "s", **{c: CHANNELS[c].unit for c in frame.columns if c in CHANNELS}}
-            meta = dict(table.schema.metadata or {})
-            meta.update({b"pipeline.units": json.dumps(units, sort_keys=True).encode(),
-                         **{f"pipeline.{k}".encode(): str(v).encode() for k, v in self.tags.items()}})
-            self.schema = table.schema.with_metadata(meta)
-            self.writer = pq.ParquetWriter(self.path, self.schema, compression="zstd")
-            table = table.replace_schema_metadata(meta)
-        else:
-            table = pa.Table.from_pandas(frame.reset_index(names="time"), schema=self.schema, preserve_index=False)
-        self.writer.write_table(table)
+            self.schema = table.schema
+            self.writer = pq.ParquetWriter(self.path, self.schema, **PARQUET_OPTIONS)
+        self.pending.append(table)
+        self.rows += table.num_rows
+        if self.rows >= PARQUET_ROW_GROUP_ROWS:
+            self._flush(self.rows - self.rows % PARQUET_ROW_GROUP_ROWS)
 
     def close(self) -> None:
         if self.writer is not None:
+            if self.rows:
+                self._flush(self.rows)
             self.writer.close()
 
 

@@ -124,11 +124,11 @@ def test_stats_of_another_version_are_ignored(tmp_path, monkeypatch):
 def test_stats_whose_sample_counts_disagree_with_the_data_are_ignored(tmp_path, monkeypatch):
     from pipeline.logformat import mcap_v2
 
-    def off_by_one(texts):
+    def off_by_one(values, decimals, texts):
         stats = value_stats(texts)
         return {**stats, "samples": stats["samples"] + 1}
 
-    monkeypatch.setattr(mcap_v2, "value_stats", off_by_one)
+    monkeypatch.setattr(mcap_v2, "number_stats", off_by_one)
     path = write_mcap(_log(1200), tmp_path / "log.mcap")
     assert quick_inspection(path) is None
 
@@ -178,6 +178,24 @@ def test_value_stats_parse_back_as_float_does():
     assert value_stats(np.empty(0, np.uint8)) == {"samples": 0, "min": None, "max": None}
     with pytest.raises(ValueError):
         value_stats(np.frombuffer(b"1,x,", np.uint8))
+
+
+def test_number_stats_give_the_bits_of_parsing_the_texts_back():
+    """The writer's shortcut (no parsing) against value_stats of the very texts, exact and fixed decimals."""
+    from pipeline.logformat.inspect_stats import number_stats
+    from pipeline.logformat.texts import number_list
+
+    rng = np.random.default_rng(11)
+    halfway = (np.arange(-50, 50) + 0.5) / 1000.0  # x.xxx5: rint's ties
+    pools = [rng.standard_normal(5000) * 1e5, rng.standard_normal(3000) * 1e-4, halfway, np.array([-0.0, 0.0, -0.0]),
+             np.array([-0.0004, -0.0001, 0.0]), np.array([3.0e15, -7.1e16, 2.5]), rng.uniform(-1, 1, 7) * 1e300]
+    for values in pools:
+        for decimals in (None, 0, 1, 3, 7, 9, 12):
+            texts = number_list(values, decimals)[0]
+            fast, slow = number_stats(values, decimals, texts), value_stats(texts)
+            assert fast == slow, (decimals, values[:3])
+            assert [np.signbit(fast["min"]), np.signbit(fast["max"])] == [np.signbit(slow["min"]), np.signbit(slow["max"])]
+    assert number_stats(np.empty(0), 3, np.empty(0, np.uint8)) == {"samples": 0, "min": None, "max": None}
 
 
 def test_value_range_resolves_signed_zero_ties_the_same_for_any_split():

@@ -127,3 +127,48 @@ def test_values_too_large_for_fixed_decimals_still_exact_to_the_decimal(tmp_path
                               format_name="pipeline-native-mcap", warnings=[])
     got = read_mcap_native(path).channel("pressure_a")
     np.testing.assert_array_equal(got, [float("%.1f" % v) for v in vals])
+
+
+def test_rounded_as_written_is_what_a_reader_parses_back_from_derived_mcap(tmp_path):
+    """derived.parquet's computed columns (rounded_as_written) are bit for bit derived.mcap's values."""
+    from pipeline.logformat.derived import rounded_as_written
+
+    t, cols = _columns(4000, seed=7)
+    cols["observer/energy/pressure_b"][:8] = [0.05, -0.05, 0.15, -0.0, 1e-9, 2.5e5 + 0.05, -1e-3, 0.25]  # ties, zeros
+    path = write_derived_mcap(cols, t, tmp_path / "d.mcap", {"rig": "x"}, prefix="",  # the same texts, readable
+                              format_name="pipeline-native-mcap", warnings=[])
+    got = read_mcap_native(path)
+    for name, values in cols.items():
+        mine = rounded_as_written(values, CHANNELS[name].unit)
+        ok = np.isfinite(values)
+        np.testing.assert_array_equal(mine[ok], got.channel(name)[ok], err_msg=name)
+        assert not np.any(np.signbit(mine[ok]) & (mine[ok] == 0.0)), name  # "0.0" parses to +0
+        assert np.all(np.isnan(mine[~ok]))
+    big = np.array([1e16, np.inf, -np.inf, 3.14159])
+    np.testing.assert_array_equal(rounded_as_written(big, "Pa"), [1e16, np.inf, -np.inf, 3.1])  # unchanged past 2**53
+    np.testing.assert_array_equal(rounded_as_written(big, "no-such-unit"), big)
+
+
+def test_derived_parquet_options_and_row_groups(tmp_path):
+    """BYTE_STREAM_SPLIT, no dictionary, zstd, fixed row groups, the decimals in the schema metadata."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    from pipeline.logformat.derived import PARQUET_ROW_GROUP_ROWS
+    from pipeline.run import write_derived_parquet
+
+    n = PARQUET_ROW_GROUP_ROWS + 1234
+    rng = np.random.default_rng(2)
+    frame = pd.DataFrame({"position": rng.standard_normal(n), "observer/energy/pressure_a": 1e5 + rng.standard_normal(n)},
+                         index=pd.Index(np.arange(n) * 1e-3, name="time"))
+    path = write_derived_parquet(frame, tmp_path / "d.parquet", {"experiment": "x"})
+    meta = pq.ParquetFile(path).metadata
+    assert [meta.row_group(i).num_rows for i in range(meta.num_row_groups)] == [PARQUET_ROW_GROUP_ROWS, 1234]
+    col = meta.row_group(0).column(1)
+    assert col.compression == "ZSTD" and "BYTE_STREAM_SPLIT" in col.encodings and "RLE_DICTIONARY" not in col.encodings
+    schema = pq.read_schema(path).metadata
+    assert json.loads(schema[b"pipeline.decimals"]) == {"observer/energy/pressure_a": DERIVED_DECIMALS["Pa"]}
+    back = pd.read_parquet(path)
+    np.testing.assert_array_equal(back["position"], frame["position"])  # input channels bit for bit
+    np.testing.assert_array_equal(back["observer/energy/pressure_a"],
+                                  np.rint(frame["observer/energy/pressure_a"].to_numpy() * 10) / 10)
