@@ -11,7 +11,8 @@ complete outputs):
 - ``summary.json``: versioned schema, ``docs/SUMMARY_SCHEMA.md``
   (:mod:`pipeline.summary_schema` checks it before it is written);
 - ``derived.parquet``: the conditioned log (every channel on the uniform
-  grid) plus ``observer/*`` and ``replay/*``, column ``time`` [s];
+  grid) plus ``observer/*`` and ``replay/*``, column ``time`` [s]; the
+  computed channels at derived.mcap's decimals (:func:`write_derived_parquet`);
 - ``derived.mcap``: the derived channels only (``condition/``,
   ``observer/``, ``replay/``) as JSON-schema topics ``/derived/<channel>``,
   to open in Foxglove beside the original log (whose topics are
