@@ -37,10 +37,12 @@ MIN_FIT_SECONDS = 0.01
 
 
 def run_child(path: Path, out: Path, options: dict[str, Any] | None = None, timeout: float = 7200) -> dict[str, Any]:
-    """``run_log(path, out, **options)`` in a fresh interpreter: wall and CPU seconds, stage timings, peak RSS."""
+    """``run_log(path, out, **options)`` in a fresh interpreter: wall and CPU seconds, stage timings, peak RSS,
+    the derived files' sizes (``output_bytes``)."""
     code = ("import json, resource, time; t = time.perf_counter(); from pipeline.run import run_log; "
             f"r = run_log({str(path)!r}, {str(out)!r}, **{options or {}!r}); "
             "print(json.dumps({'seconds': time.perf_counter() - t, 'timings': r.summary['timings'], "
+            "'output_bytes': {k: p.stat().st_size for k, p in r.paths.items() if k.startswith('derived')}, "
             "'status': r.status, 'peak_rss_bytes': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024, "
             "'cpu_seconds': sum(resource.getrusage(resource.RUSAGE_SELF)[:2]), "
             "'streaming_fallback': [w for w in r.summary.get('warnings', []) if w.startswith('streaming: not used')]}))")

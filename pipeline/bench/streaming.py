@@ -52,6 +52,10 @@ def format_benchmark(result: dict[str, Any]) -> str:
             continue
         lines.append(f"{r['minutes']:>6.3g} min {mode:>10s} {r['seconds']:>10.1f} {r.get('cpu_seconds', 0.0):>9.1f} "
                      f"{r['peak_rss_bytes'] / 1e6:>14.0f}")
+        sizes = r.get("output_bytes") or {}
+        if sizes:
+            lines.append("    " + ", ".join(f"{k} {v / 1e6:.1f} MB ({v / r['input_bytes']:.2f}x the input)"
+                                          for k, v in sorted(sizes.items())))
         if r.get("streaming_fallback"):
             lines.append(f"    FELL BACK to whole-log: {r['streaming_fallback'][0]}")
     lines.append(f"streaming peak RSS, longest / shortest log: {result['rss_ratio']}")
