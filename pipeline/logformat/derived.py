@@ -27,7 +27,7 @@ from pipeline.log import CHANNELS
 from pipeline.logformat.layout import COMPACT_DECIMALS, FORMAT_RECORD, RIG_RECORD, plain, start_time_ns
 
 __all__ = ["DERIVED_DECIMALS", "DERIVED_PREFIX", "DERIVED_ZSTD_LEVEL", "PARQUET_OPTIONS", "PARQUET_ROW_GROUP_ROWS", "WRITER_ZSTD_LEVEL",
-           "derived_parquet_table", "rounded_as_written", "write_derived_mcap", "write_derived_mcap_blocks"]
+           "derived_parquet_table", "rounded_as_written", "rounded_frame", "write_derived_mcap", "write_derived_mcap_blocks"]
 
 #: Topic prefix of the derived MCAP.
 DERIVED_PREFIX = "/derived"
@@ -76,6 +76,21 @@ def rounded_as_written(values: np.ndarray, unit: str) -> np.ndarray:
         return np.where(exact, np.rint(scaled) / scale + 0.0, v)
 
 
+def rounded_frame(frame: Any, groups: Iterable[str]) -> tuple[Any, dict[str, int]]:
+    """``frame`` with the columns of the channel ``groups`` :func:`rounded_as_written`, and their decimals.
+
+    What derived.parquet holds (:func:`derived_parquet_table`), so that anything drawn beside it (the
+    report's envelopes, :mod:`pipeline.streaming.envelopes`) is of the same values.
+    """
+    wanted = tuple(groups)
+    decimals = {c: DERIVED_DECIMALS[CHANNELS[c].unit] for c in frame.columns
+                if c in CHANNELS and c.split("/", 1)[0] in wanted and CHANNELS[c].unit in DERIVED_DECIMALS}
+    if decimals:
+        frame = frame.assign(**{c: rounded_as_written(frame[c].to_numpy(dtype=float), CHANNELS[c].unit)
+                                for c in decimals})
+    return frame, decimals
+
+
 def derived_parquet_table(frame: Any, metadata: dict[str, str], groups: Iterable[str], schema: Any = None) -> Any:
     """The ``pyarrow.Table`` of derived.parquet rows: ``frame`` (index = time [s]) with a ``time`` column.
 
@@ -87,12 +102,7 @@ def derived_parquet_table(frame: Any, metadata: dict[str, str], groups: Iterable
     """
     import pyarrow as pa
 
-    wanted = tuple(groups)
-    decimals = {c: DERIVED_DECIMALS[CHANNELS[c].unit] for c in frame.columns
-                if c in CHANNELS and c.split("/", 1)[0] in wanted and CHANNELS[c].unit in DERIVED_DECIMALS}
-    if decimals:
-        frame = frame.assign(**{c: rounded_as_written(frame[c].to_numpy(dtype=float), CHANNELS[c].unit)
-                                for c in decimals})
+    frame, decimals = rounded_frame(frame, groups)
     flat = frame.reset_index(names="time")
     if schema is not None:
         return pa.Table.from_pandas(flat, schema=schema, preserve_index=False)

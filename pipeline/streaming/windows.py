@@ -317,6 +317,7 @@ class WindowRun:
         from pipeline.outputs import install_outputs
         from pipeline.report.envelopes import ENVELOPES_NAME
         from pipeline.streaming.envelopes import EnvelopeAccumulator
+        from pipeline.logformat.derived import rounded_frame
         from pipeline.streaming.writers import ParquetRows, write_derived_mcap_windows
         from pipeline.summary_schema import SCHEMA_VERSION, clean_json, validate_summary
 
@@ -335,7 +336,7 @@ class WindowRun:
                 parquet.write(frame)
                 writing["parquet"] += _time.perf_counter() - start
                 start = _time.perf_counter()
-                envelopes.feed(frame)
+                envelopes.feed(rounded_frame(frame, names["groups"])[0])  # the values derived.parquet holds
                 writing["envelopes"] += _time.perf_counter() - start
                 yield frame
 
