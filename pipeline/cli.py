@@ -389,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
     ide.add_argument("--wall-heat", action="store_true",
                      help="Ch. II runs: fit h of the area-scaled wall heat model (docs/IDENTIFICATION.md)")
     ide.add_argument("--valve-model", action="store_true",
-                     help="Ch. III runs: fit the valve model (spool lag, C_d(opening)) for `run --valve-source "
+                     help="Ch. III or Ch. IV runs: fit the valve model (spool loop, C_d(opening); Ch. IV also the tube loss) for `run --valve-source "
                           "identified --valve-model FILE` (docs/IDENTIFICATION.md)")
     ide.add_argument("--also", nargs="*", metavar="LOG",
                      help="--wall-heat / --valve-model: more runs of the same rig, fitted jointly")

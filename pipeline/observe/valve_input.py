@@ -10,7 +10,10 @@ mass flow rate calculations are based on the average discharge coefficient ... a
   or a first-order lag); otherwise the commanded ``valve_area`` through the same loop (no dither: it is
   not in that channel);
 - the **discharge coefficient of that opening**: C_d(A) = C_peak (1 - exp(-|A| / A_c)), identified by
-  ``identify --valve-model`` (:mod:`pipeline.replay.identify_valve`).
+  ``identify --valve-model`` (:mod:`pipeline.replay.identify_valve`); on the Ch. IV rig
+  C_d(A) = C_peak (1 - d exp(-|A| / A_c)) with the depth d free and a series tube area A_t (the text's
+  "frictional losses ... due to the connecting tubes", Ch. IV sec. 6), identified by
+  :mod:`pipeline.replay.identify_valve_chemo`.
 
 Every observer takes the signed area and applies the rig's C_nom, so the area handed over is
 A_obs = C_d(A) A / C_nom (:func:`observer_valve_area`).  The model is a small TOML file
@@ -39,7 +42,7 @@ __all__ = ["spool_positions_to_area", "ValveModel", "discharge_coefficient_of_op
            "read_valve_model", "packaged_valve_model_path", "resolve_valve_model", "realised_valve_area"]
 
 #: Rigs with a valve model identified from the shipped runs (package data next to this module).
-_PACKAGED = {"festo_slt20": "valve_model_festo_slt20.toml"}
+_PACKAGED = {"festo_slt20": "valve_model_festo_slt20.toml", "ch4_centralized": "valve_model_ch4_centralized.toml"}
 
 
 @njit(cache=True)
@@ -69,6 +72,11 @@ class ValveModel:
     source: str = ""
     spool_bandwidth_hz: float = 0.0
     spool_damping: float = 0.0
+    #: depth d of the fall-off, C_d(A) = C_peak (1 - d exp(-|A| / A_c)): 1 = the Ch. III law (C_d(0) = 0); the
+    #: Ch. IV fit (:mod:`pipeline.replay.identify_valve_chemo`) leaves it free
+    cd_drop: float = 1.0
+    #: series tube area A_t as a fraction of the valve's full area (0: none): A_eff = e A_t / sqrt(e^2 + A_t^2)
+    tube_fraction: float = 0.0
 
     def spool(self, command: np.ndarray, sample_time: float) -> np.ndarray:
         """The spool position this model gives for ``command`` (module docstring)."""
@@ -82,19 +90,29 @@ class ValveModel:
         return f"first-order lag {1e3 * self.spool_lag:.3g} ms"
 
 
-def discharge_coefficient_of_opening(area, cd_peak: float, falloff_area: float) -> np.ndarray:
-    """C_d(A) = C_peak (1 - exp(-|A| / A_c)); C_peak where ``falloff_area`` is 0."""
+def discharge_coefficient_of_opening(area, cd_peak: float, falloff_area: float, drop: float = 1.0) -> np.ndarray:
+    """C_d(A) = C_peak (1 - d exp(-|A| / A_c)), d = ``drop`` (1: C_d(0) = 0); C_peak where ``falloff_area`` is 0."""
     a = np.abs(np.asarray(area, dtype=float))
     if falloff_area <= 0.0:
         return np.full(a.shape, float(cd_peak))
-    return cd_peak * -np.expm1(-a / falloff_area)
+    if drop == 1.0:
+        return cd_peak * -np.expm1(-a / falloff_area)
+    return cd_peak * (1.0 - drop * np.exp(-a / falloff_area))
 
 
 def observer_valve_area(realised_area, rig: Any, model: ValveModel) -> np.ndarray:
-    """The area to feed an observer that applies the rig's C_nom: C_d(A) A / C_nom (module docstring)."""
+    """The area to feed an observer that applies the rig's C_nom: C_d(A) A / C_nom (module docstring).
+
+    With a series tube (``model.tube_fraction`` > 0) the effective area e = C_d(A) |A| is combined with the
+    tube's A_t as two orifices in series (the rule of Ch. II eq. 7): e A_t / sqrt(e^2 + A_t^2).
+    """
     a = np.asarray(realised_area, dtype=float)
-    cd = discharge_coefficient_of_opening(a, model.cd_peak, model.falloff_fraction * rig.valve.max_area)
-    return cd * a / rig.valve.discharge_coefficient
+    cd = discharge_coefficient_of_opening(a, model.cd_peak, model.falloff_fraction * rig.valve.max_area, model.cd_drop)
+    effective = cd * a
+    if model.tube_fraction > 0.0:
+        tube = model.tube_fraction * rig.valve.max_area
+        effective = effective * tube / np.sqrt(effective * effective + tube * tube)
+    return effective / rig.valve.discharge_coefficient
 
 
 def lagged_spool(command, tau: float, sample_time: float, initial: float | None = None) -> np.ndarray:
@@ -152,12 +170,14 @@ def read_valve_model(path: str | os.PathLike) -> ValveModel:
         raise BadInputError(f"{p}: not a valve-model file (needs a [valve_model] table: {exc})") from exc
     lag, peak, frac = (_number(table, k, p) for k in ("spool_lag", "cd_peak", "falloff_fraction"))
     bandwidth, damping = (_number(table, k, p, 0.0) for k in ("spool_bandwidth_hz", "spool_damping"))
+    drop, tube = _number(table, "cd_drop", p, 1.0), _number(table, "tube_fraction", p, 0.0)
     if lag < 0.0 or not 0.0 < peak <= 2.0 or frac < 0.0 or bandwidth < 0.0 or damping < 0.0 \
-            or (bandwidth > 0.0 and damping <= 0.0):
+            or (bandwidth > 0.0 and damping <= 0.0) or not 0.0 <= drop <= 1.0 or tube < 0.0:
         raise BadInputError(f"{p}: valve_model needs spool_lag >= 0 s, 0 < cd_peak <= 2, falloff_fraction >= 0, "
-                            f"spool_bandwidth_hz >= 0 and spool_damping > 0 with it; got {lag}, {peak}, {frac}, "
-                            f"{bandwidth}, {damping}")
-    return ValveModel(lag, peak, frac, source=str(p), spool_bandwidth_hz=bandwidth, spool_damping=damping)
+                            f"spool_bandwidth_hz >= 0 and spool_damping > 0 with it, 0 <= cd_drop <= 1, "
+                            f"tube_fraction >= 0; got {lag}, {peak}, {frac}, {bandwidth}, {damping}, {drop}, {tube}")
+    return ValveModel(lag, peak, frac, source=str(p), spool_bandwidth_hz=bandwidth, spool_damping=damping,
+                      cd_drop=drop, tube_fraction=tube)
 
 
 def packaged_valve_model_path(rig_name: str) -> Path | None:
@@ -201,5 +221,8 @@ def realised_valve_area(log: Any, rig: Any, model: ValveModel, filled: Any) -> t
         command = np.clip(command, -rig.valve.max_spool, rig.valve.max_spool)
         area = spool_positions_to_area(model.spool(command, dt), rig.valve)
         what = f"spool_to_area({model.describe_spool()} of {what})"
-    cd = f"C_d(A) = {model.cd_peak:.4g} (1 - exp(-|A| / {model.falloff_fraction:.4g} A_max))"
+    drop = "" if model.cd_drop == 1.0 else f"{model.cd_drop:.4g} "
+    cd = f"C_d(A) = {model.cd_peak:.4g} (1 - {drop}exp(-|A| / {model.falloff_fraction:.4g} A_max))"
+    if model.tube_fraction > 0.0:
+        cd += f" in series with a tube of {model.tube_fraction:.4g} A_max"
     return observer_valve_area(area, rig, model), f"{what}, {cd} / C_nom; {how}"

@@ -37,7 +37,7 @@ from pipeline.errors import BadInputError
 from pipeline.observe.valve_input import (ValveModel, discharge_coefficient_of_opening, lagged_spool,
                                           observer_valve_area, read_valve_model, second_order_spool,
                                           spool_positions_to_area)
-from pipeline.physics.params import PneumaticRig
+from pipeline.physics.params import ChemofluidicRig, PneumaticRig
 
 __all__ = ["ValveModel", "discharge_coefficient_of_opening", "fit_spool_lag", "fit_spool_dynamics", "lagged_spool",
            "second_order_spool", "spool_areas", "fit_cd_opening", "fit_cd_opening_runs", "observer_valve_area",
@@ -228,6 +228,9 @@ def write_valve_model(fit: ValveFit, path: str | os.PathLike, sources: str = "")
              f"a 2nd-order loop (0: none)\" }}",
              f"cd_peak = {{ value = {m.cd_peak!r}, unit = \"\", source = {src} }}",
              f"falloff_fraction = {{ value = {m.falloff_fraction!r}, unit = \"\", source = {src} }}"]
+    if m.cd_drop != 1.0 or m.tube_fraction > 0.0:  # the Ch. IV law (identify_valve_chemo)
+        lines += [f"cd_drop = {{ value = {m.cd_drop!r}, unit = \"\", source = {src} }}",
+                  f"tube_fraction = {{ value = {m.tube_fraction!r}, unit = \"\", source = {src} }}"]
     if fit.first_order_lag is not None:
         lines.append(f"# first-order lag fitted for comparison: {fit.first_order_lag:.6g} s (not used)")
     lines += [f"# warning: {w}" for w in fit.warnings]
@@ -254,17 +257,25 @@ def identify_valve_model_to_file(paths: Sequence[str | os.PathLike], output: str
     if not rig_id:
         raise BadInputError(f"logs of several rigs {sorted(rigs)}: fit one rig at a time or pass --rig")
     rig = load_rig(rig_id)
-    if not isinstance(rig, PneumaticRig):
-        raise BadInputError(f"--valve-model needs a pneumatic (Ch. III) rig, got {rig_id!r}")
     names = [Path(p).stem for p in paths]
-    fit = identify_valve_model(logs, rig, names)
+    if isinstance(rig, PneumaticRig):
+        fit = identify_valve_model(logs, rig, names)
+    elif isinstance(rig, ChemofluidicRig):  # Ch. IV: C_d depth and tube loss too (identify_valve_chemo)
+        from pipeline.replay.identify_valve_chemo import identify_valve_model_chemofluidic
+
+        fit = identify_valve_model_chemofluidic(logs, rig, names)
+    else:
+        raise BadInputError(f"--valve-model needs a servo rig (Ch. III pneumatic or Ch. IV chemofluidic), got {rig_id!r}")
     m = fit.model
     print(f"spool loop {m.spool_bandwidth_hz:.4g} Hz, damping {m.spool_damping:.3g}"
           + (f" (first-order lag {1e3 * fit.first_order_lag:.3g} ms)" if fit.first_order_lag else ""))
-    print(f"C_d(A) = {m.cd_peak:.4g} (1 - exp(-|A| / ({m.falloff_fraction:.4g} A_max)))  rig {rig.name}")
+    drop = "" if m.cd_drop == 1.0 else f"{m.cd_drop:.4g} "
+    tube = f", tube {m.tube_fraction:.4g} A_max in series" if m.tube_fraction > 0 else ""
+    print(f"C_d(A) = {m.cd_peak:.4g} (1 - {drop}exp(-|A| / ({m.falloff_fraction:.4g} A_max))){tube}  rig {rig.name}")
     for name, row in fit.runs.items():
         if "replay_rms_pa" in row:
-            print(f"  {name:36s} isothermal replay residual {row['replay_rms_pa'] / 1e3:.2f} kPa RMS")
+            law = "isothermal" if isinstance(rig, PneumaticRig) else "eq. (22) windowed"
+            print(f"  {name:36s} {law} replay residual {row['replay_rms_pa'] / 1e3:.2f} kPa RMS")
     for w in fit.warnings:
         print(f"warning: {w}")
     path = write_valve_model(fit, output, ", ".join(names))
