@@ -54,7 +54,7 @@ def test_variant_runs_score_only_their_family(families):
     assert theirs.verdict == NOT_REPRODUCED or theirs.verdict != ours.verdict
     html = side_by_side_section(families["III-ours"], summaries, variants["III-ours"])
     assert exp in html and "-1.7 / +0.5 atm" in html and "-0.15 / +0.12 atm" in html and "identified" in html
-    assert "on 0 of 84 claim-runs with the dissertation's inputs and on 6 of 84 with ours" in html
+    assert "on 0 of 92 claim-runs with the dissertation's inputs and on 6 of 92 with ours" in html
 
 
 def test_index_shows_ours_beside_each_family(families, tmp_path: Path):
@@ -83,3 +83,22 @@ def test_unknown_ours_or_run_option_is_bad_input(tmp_path: Path):
                    encoding="utf-8")
     with pytest.raises(BadInputError, match="unknown run options"):
         load_claims(bad)
+
+
+def test_ch4_and_ch3_servo_families_name_their_ours(families):
+    """IV-ours scores every Ch. IV run with our valve input; 3-4 .. 3-7 (observer claims) name III-ours, which
+    carries their convergence claims; 3-8 .. 3-11 (closed-loop tracking of the emulator's on-board observer) and
+    4-2 (reservoir) have none."""
+    assert families["IV-ours"].run_options == (("valve_source", "identified"),)
+    assert set(families["IV-ours"].all_datasets) == set(families["IV-band"].all_datasets)
+    for fid in ("4-3", "4-4", "4-5", "4-6", "IV-band"):
+        assert families[fid].ours == ("IV-ours",) and not families[fid].run_options
+    for fid in ("3-4", "3-5", "3-6", "3-7"):
+        assert "III-ours" in families[fid].ours
+    for fid in ("3-8", "3-9", "3-10", "3-11", "4-2"):
+        assert not families[fid].ours
+    ours = {c.id: c for c in families["III-ours"].claims}
+    for fam in ("3-4", "3-5"):  # same metric paths as the dissertation's family, on the same runs
+        mine = [c for c in ours.values() if c.id.endswith(fam.replace("-", "_"))]
+        theirs = {(c.metric, c.datasets) for c in families[fam].claims}
+        assert len(mine) == 4 and all((c.metric, c.datasets) in theirs for c in mine)
