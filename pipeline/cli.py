@@ -394,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     ide.add_argument("--bed-from", metavar="FILE",
                      help="--wall-heat --bed-state: hold the bed's C_b and G_b from this wall-heat file")
     ide.add_argument("--valve-model", action="store_true",
-                     help="Ch. III runs: fit the valve model (spool lag, C_d(opening)) for `run --valve-source "
+                     help="Ch. III or Ch. IV runs: fit the valve model (spool loop, C_d(opening); Ch. IV also the tube loss) for `run --valve-source "
                           "identified --valve-model FILE` (docs/IDENTIFICATION.md)")
     ide.add_argument("--also", nargs="*", metavar="LOG",
                      help="--wall-heat / --valve-model: more runs of the same rig, fitted jointly")
