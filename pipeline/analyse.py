@@ -323,7 +323,8 @@ def _observe(cond: Log, rig: Rig, kind: str, options: RunOptions, metrics: dict[
     orun = stages.observers(cond, rig, derivatives=options.derivatives, initial_pressure=options.initial_pressure,
                          valve_source=options.valve_source, observers=tuple(options.observers),
                          ukf_max_samples=options.ukf_max_samples,
-                         **({"valve_model": options.valve_model} if options.valve_source == "identified" else {}))
+                         **({"valve_model": options.valve_model} if options.valve_source == "identified" else {}),
+                              **({"observer_chamber": options.observer_chamber} if options.observer_chamber != "dissertation" else {}))
     warnings.extend(orun.warnings)
     derived.update(orun.channels())
     clock.lap("observe")

@@ -129,6 +129,11 @@ def _add_observer_input_options(parser: argparse.ArgumentParser) -> None:
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
     """The per-log RunOptions flags shared by ``run`` and ``batch`` (pipeline.batch.options.RUN_FIELDS)."""
     _add_observer_input_options(parser)
+    parser.add_argument("--observer-chamber", choices=("dissertation", "ours"), default="dissertation",
+                        help="the energy and force-error observers' chamber law: the dissertation's (isothermal eq. 4 "
+                             "/ adiabatic eq. 2) or ours (gas temperature state, wall heat, valve-land and piston-seal "
+                             "leaks; needs --valve-source identified; the model from --valve-model FILE of `identify "
+                             "--valve-model --chamber-model`, default the rig's packaged one; docs/IDENTIFICATION.md)")
     parser.add_argument("--initial-pressure", type=float, default=None,
                         help="observers' initial pressure (default: atmospheric)")
     parser.add_argument("--initial-pressure-unit", default="Pa", help="unit of --initial-pressure (pint, e.g. kPa, psi)")
@@ -150,7 +155,7 @@ def _run_option_values(args: argparse.Namespace) -> dict:
         initial = float(to_si(initial, args.initial_pressure_unit, expect="Pa"))
     return {"derivatives": args.derivatives, "initial_pressure": initial if initial is not None else 101325.0,
             "valve_source": args.valve_source, "chunk_seconds": args.chunk_seconds,
-            "differentiator_cutoff": args.differentiator_cutoff}
+            "differentiator_cutoff": args.differentiator_cutoff, "observer_chamber": args.observer_chamber}
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -187,6 +192,14 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         from pipeline.replay.identify_heat import identify_wall_heat_to_file
 
         return identify_wall_heat_to_file([args.log, *(args.also or [])], args.output, args.rig)
+    if getattr(args, "valve_model", False) and getattr(args, "chamber_model", False):
+        from pipeline.replay.identify_chamber import identify_chamber_model_to_file
+
+        return identify_chamber_model_to_file([args.log, *(args.also or [])], args.output, args.rig)
+    if getattr(args, "chamber_model", False):
+        from pipeline.errors import BadInputError
+
+        raise BadInputError("--chamber-model is fitted jointly with the valve model: pass --valve-model --chamber-model")
     if getattr(args, "valve_model", False):
         from pipeline.replay.identify_valve import identify_valve_model_to_file
 
@@ -391,6 +404,10 @@ def build_parser() -> argparse.ArgumentParser:
     ide.add_argument("--valve-model", action="store_true",
                      help="Ch. III runs: fit the valve model (spool lag, C_d(opening)) for `run --valve-source "
                           "identified --valve-model FILE` (docs/IDENTIFICATION.md)")
+    ide.add_argument("--chamber-model", action="store_true",
+                     help="with --valve-model: also fit our observer chamber model (wall heat h, valve-land and "
+                          "piston-seal leaks) jointly with C_d(opening), for `run --valve-source identified "
+                          "--observer-chamber ours --valve-model FILE` (docs/IDENTIFICATION.md)")
     ide.add_argument("--also", nargs="*", metavar="LOG",
                      help="--wall-heat / --valve-model: more runs of the same rig, fitted jointly")
     ide.set_defaults(func=_cmd_identify)

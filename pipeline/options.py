@@ -20,6 +20,7 @@ from typing import Any
 from pipeline.errors import BadInputError
 from pipeline.observe.offline import (DEFAULT_INITIAL_PRESSURE, DERIVATIVE_SOURCES, OBSERVERS, UKF_MAX_SAMPLES,
                                       VALVE_SOURCES)
+from pipeline.observe.chamber_model import CHAMBER_MODELS
 from pipeline.replay.tracking import DEFAULT_SETTLE
 
 #: Zero-lag derivative methods of the condition stage.
@@ -44,6 +45,10 @@ class RunOptions:
             opening through the identified valve model, :mod:`pipeline.observe.valve_input`).
         valve_model: with ``valve_source="identified"``: a valve-model file (``identify --valve-model``);
             None = the model packaged for the log's rig.
+        observer_chamber: ``"dissertation"`` (the text's chamber laws) or ``"ours"`` (with ``valve_source=
+            "identified"``: the energy and force-error observers on our chamber model with wall heat and leaks,
+            :mod:`pipeline.observe.chamber_model`; ``valve_model`` then names a file with a ``[chamber_model]``
+            table, None = the rig's packaged valve + chamber model).
         observers: which offline observers to run.
         ukf_max_samples: longest log the UKF runs on (None: always).
         derivative_method: the condition stage's zero-lag method (``auto``, ``savgol``, ``kalman``).
@@ -65,6 +70,7 @@ class RunOptions:
     partner: str | os.PathLike | None = None
     valve_source: str = "auto"
     valve_model: str | os.PathLike | None = None
+    observer_chamber: str = "dissertation"
     observers: tuple[str, ...] = OBSERVERS
     ukf_max_samples: int | None = UKF_MAX_SAMPLES
     derivative_method: str = "auto"
@@ -96,6 +102,16 @@ class RunOptions:
             from pipeline.observe.valve_input import read_valve_model
 
             read_valve_model(self.valve_model)  # exit 2 naming the file, before any work
+        if self.observer_chamber not in CHAMBER_MODELS:
+            raise BadInputError(f"observer_chamber must be one of {CHAMBER_MODELS}, got {self.observer_chamber!r}")
+        if self.observer_chamber == "ours":
+            if self.valve_source != "identified":
+                raise BadInputError("observer_chamber='ours' needs valve_source='identified' (its C_d(opening) is "
+                                    f"fitted with the chamber model), got {self.valve_source!r}")
+            if self.valve_model is not None:
+                from pipeline.observe.chamber_model import read_chamber_model
+
+                read_chamber_model(self.valve_model)
         bad = sorted(set(self.observers) - set(OBSERVERS))
         if bad:
             raise BadInputError(f"unknown observers {bad}; choose from {OBSERVERS}")
@@ -115,9 +131,12 @@ class RunOptions:
             raise BadInputError(f"differentiator_cutoff must be a finite frequency > 0 Hz, got {f!r}")
 
     def summary_record(self) -> dict[str, Any]:
-        """The ``options`` block of summary.json (``valve_model`` only with ``valve_source="identified"``)."""
+        """The ``options`` block of summary.json (``valve_model`` only with ``valve_source="identified"``,
+        ``observer_chamber`` only when it is ours: default summaries keep their keys)."""
         extra = ({"valve_model": str(self.valve_model) if self.valve_model is not None else "packaged"}
                  if self.valve_source == "identified" else {})
+        if self.observer_chamber != "dissertation":
+            extra["observer_chamber"] = self.observer_chamber
         return {**extra, "derivatives": self.derivatives, "initial_pressure": self.initial_pressure,
                 "valve_source": self.valve_source, "observers": list(self.observers),
                 "ukf_max_samples": self.ukf_max_samples, "derivative_method": self.derivative_method,

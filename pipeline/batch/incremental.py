@@ -10,7 +10,7 @@ The fingerprint of one log is a JSON object (stored as ``runs/<key>/fingerprint.
   so editing a threshold file redoes every log;
 - ``options``: the options that change the outputs (report on/off, and the run options of
   :data:`pipeline.batch.options.RUN_FIELDS`: derivatives, initial pressure, valve source, chunking,
-  differentiator cut-off);
+  differentiator cut-off, and the observer chamber when it is not the dissertation's);
 - ``software_version`` and ``schema_version`` (``pipeline.__version__``,
   ``pipeline.run.SCHEMA_VERSION``).
 
@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import __version__
-from pipeline.batch.options import FILE_FIELDS, RUN_FIELDS
+from pipeline.batch.options import FILE_FIELDS, FINGERPRINT_DEFAULTS, RUN_FIELDS
 from pipeline.logformat import file_sha256
 
 FINGERPRINT_NAME = "fingerprint.json"
@@ -74,7 +74,8 @@ def fingerprint(path: Path, input_sha256: str, run_options: dict[str, Any]) -> d
         "files": {k: _file_entry(run_options.get(k)) for k in FILE_FIELDS
                   if k != "valve_model" or run_options.get(k)},  # no key when absent: older fingerprints hold
         "options": {"report": bool(run_options.get("report", True)),
-                    **{k: run_options[k] for k in RUN_FIELDS if k in run_options}},
+                    **{k: run_options[k] for k in RUN_FIELDS
+                       if k in run_options and FINGERPRINT_DEFAULTS.get(k, ...) != run_options[k]}},
         "software_version": __version__,
         "schema_version": SCHEMA_VERSION,
     }

@@ -22,7 +22,10 @@ VOLATILE_KEYS = ("started", "finished", "seconds", "peak_rss_bytes", "reused", "
 #: and observer-input options of ``python -m pipeline run``).  Not here: ``partner`` (per log: found by name beside
 #: each log), ``progress`` (the workers' stage bars), ``observers`` / ``ukf_max_samples`` / ``settle`` (no ``run``
 #: flag either).
-RUN_FIELDS = ("derivatives", "initial_pressure", "valve_source", "chunk_seconds", "differentiator_cutoff")
+RUN_FIELDS = ("derivatives", "initial_pressure", "valve_source", "chunk_seconds", "differentiator_cutoff",
+              "observer_chamber")
+#: RUN_FIELDS entries left out of a log's fingerprint at their default (added later: older fingerprints hold).
+FINGERPRINT_DEFAULTS = {"observer_chamber": "dissertation"}
 #: Files every log's run reads (``run``'s flags of the same names); their contents are part of each log's
 #: fingerprint (``valve_model`` only when given, so that batches without it keep their fingerprints).
 FILE_FIELDS = ("params", "config", "criteria", "valve_model")
@@ -49,7 +52,7 @@ class BatchOptions:
             config, criteria TOML, the valve-model file of ``identify --valve-model`` for
             ``valve_source="identified"``); their file contents are part of each log's fingerprint.
         report: render each log's ``report.html``.
-        derivatives, initial_pressure, valve_source, chunk_seconds, differentiator_cutoff: the
+        derivatives, initial_pressure, valve_source, chunk_seconds, differentiator_cutoff, observer_chamber: the
             :class:`pipeline.options.RunOptions` of every log (:data:`RUN_FIELDS`; ``run``'s flags of
             the same names); part of each log's fingerprint.
         progress: ``"auto"`` (bar on a terminal, else lines), ``"bar"``, ``"lines"``, ``"none"``.
@@ -72,6 +75,7 @@ class BatchOptions:
     valve_source: str = "auto"
     chunk_seconds: float | None = None
     differentiator_cutoff: float = 50.0
+    observer_chamber: str = "dissertation"
     progress: str = "auto"
 
     def check(self) -> None:

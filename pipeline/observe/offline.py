@@ -45,6 +45,7 @@ The UKF runs 2 000 to 5 000 samples/s: logs longer than ``ukf_max_samples``
 from __future__ import annotations
 
 import time as _time
+from functools import partial
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -52,6 +53,7 @@ import numpy as np
 
 from pipeline.errors import BadInputError
 from pipeline.log import Log
+from pipeline.observe.chamber_model import CHAMBER_MODELS, chamber_observer_pneumatic, resolve_chamber_model
 from pipeline.observe.energy import energy_observer_chemofluidic, energy_observer_pneumatic
 from pipeline.observe.force_error import force_error_observer_chemofluidic, force_error_observer_pneumatic
 from pipeline.observe.kalman import ukf_chemofluidic, ukf_pneumatic
@@ -241,11 +243,22 @@ def _on_observer_grid(inputs: ObserverInputs, grid: Any, max_step: float | None,
     return grid.time, fine
 
 
+def _our_chamber(observer_chamber: str, valve_source: str, valve_model: Any, rig: Any) -> tuple[Any, Any] | str:
+    """(valve-model file, ChamberModel) of ``observer_chamber="ours"``, or the reason the observers are skipped."""
+    if observer_chamber not in CHAMBER_MODELS:
+        raise BadInputError(f"observer_chamber must be one of {CHAMBER_MODELS}, got {observer_chamber!r}")
+    if valve_source != "identified":
+        raise BadInputError(f"observer_chamber='ours' needs valve_source='identified' (its C_d(opening) is fitted "
+                            f"with the chamber model), got {valve_source!r}")
+    return resolve_chamber_model(valve_model, rig)
+
+
 def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives: str = "estimated",
                   initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, valve_source: str = DEFAULT_VALVE_SOURCE,
                   observers: tuple[str, ...] = OBSERVERS,
                   ukf_max_samples: int | None = UKF_MAX_SAMPLES,
-                  max_step: float | None = OBSERVER_MAX_STEP, valve_model: Any = None) -> ObserverRun:
+                  max_step: float | None = OBSERVER_MAX_STEP, valve_model: Any = None,
+                  observer_chamber: str = "dissertation") -> ObserverRun:
     """Run the requested observers on ``log`` with ``rig`` (module docstring).
 
     ``max_step`` [s]: on a log coarser than this the energy and force-error observers integrate on a
@@ -253,6 +266,10 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
     recorded in ``inputs["substeps"]`` and the warnings); None integrates on the log's grid.
     ``valve_model``: with ``valve_source="identified"``, a :class:`~pipeline.observe.valve_input.ValveModel`,
     a valve-model file, or None (the rig's packaged model).
+    ``observer_chamber``: ``"dissertation"`` (eq. 4 / eq. 2 chambers) or ``"ours"`` (with ``valve_source=
+    "identified"``: the energy and force-error observers on our chamber model, wall heat and leaks,
+    :mod:`pipeline.observe.chamber_model`; the valve model and the chamber model from one file, ``valve_model``
+    or the rig's packaged one).
     """
     unknown = set(observers) - set(OBSERVERS)
     if unknown:
@@ -262,6 +279,13 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
     estimates: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     skipped: dict[str, str] = {}
     timings: dict[str, float] = {}
+    chamber = None
+    if observer_chamber != "dissertation":
+        chamber = _our_chamber(observer_chamber, valve_source, valve_model, rig)
+        if isinstance(chamber, str):
+            reason = chamber
+            return ObserverRun({}, {name: reason for name in observers}, {"reason": reason}, {}, [])
+        valve_model = chamber[0]
     inputs = observer_inputs(log, rig, derivatives, valve_source, valve_model)
     p0 = rig.atmospheric_pressure if initial_pressure is None else initial_pressure
     if isinstance(inputs, str):
@@ -275,12 +299,20 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
         "samples": int(t.size),
         "ukf_max_samples": ukf_max_samples,
     }
+    if chamber is not None:
+        m = chamber[1]
+        description["chamber_model"] = {"model": "ours (pipeline.observe.chamber_model)", "source": m.source,
+                                        "heat_transfer_coefficient": m.heat_transfer_coefficient,
+                                        "land_leak_area": m.land_leak_area, "piston_leak_area": m.piston_leak_area,
+                                        "observers": ["energy", "force_error"]}
     grid = sub_grid(t, max_step) if any(o in observers for o in ("energy", "force_error")) else None
     tf, fine = _on_observer_grid(inputs, grid, max_step, description)
     for name in observers:
         start = _time.perf_counter()
         if name == "energy":
             fn = energy_observer_pneumatic if pneumatic else energy_observer_chemofluidic
+            if chamber is not None:
+                fn = partial(chamber_observer_pneumatic, model=chamber[1])
             estimates[name] = fn(tf, fine.position, fine.velocity, fine.valve_area, fine.supply_pressure,
                                  rig, initial_pressure=p0)
         elif name == "force_error":
@@ -295,9 +327,14 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
                 load = np.interp(tf, log.time, log.channel("force"), left=np.nan, right=np.nan)
                 acceleration = measured_force_acceleration(acceleration, load, rig.load.mass)
                 description["force_error_variant"] = "measured force (the log's force channel)"
-            estimates[name] = fn(tf, fine.position, fine.velocity,
-                                 acceleration, fine.valve_area, fine.supply_pressure, rig,
-                                 initial_pressure=p0)
+            if chamber is not None:
+                estimates[name] = chamber_observer_pneumatic(tf, fine.position, fine.velocity, fine.valve_area,
+                                                             fine.supply_pressure, rig, chamber[1],
+                                                             initial_pressure=p0, acceleration=acceleration)
+            else:
+                estimates[name] = fn(tf, fine.position, fine.velocity,
+                                     acceleration, fine.valve_area, fine.supply_pressure, rig,
+                                     initial_pressure=p0)
         elif name == "ukf":
             if ukf_max_samples is not None and t.size > ukf_max_samples:
                 skipped[name] = (f"log has {t.size} samples, more than ukf_max_samples = {ukf_max_samples} "

@@ -141,7 +141,8 @@ class WindowRun:
             p0 = self.observer_state.get(name, o.initial_pressure)
             r = run_observers(win, self.rig, observers=(name,), ukf_max_samples=0, derivatives=o.derivatives,
                               valve_source=o.valve_source, initial_pressure=p0,
-                              **({"valve_model": o.valve_model} if o.valve_source == "identified" else {}))
+                              **({"valve_model": o.valve_model} if o.valve_source == "identified" else {}),
+                              **({"observer_chamber": o.observer_chamber} if o.observer_chamber != "dissertation" else {}))
             if self.observer_run is None:
                 self.observer_run = r
             elif name not in self.observer_run.skipped and name in r.skipped and name not in self.observer_run.estimates:
