@@ -82,6 +82,10 @@ __all__ = ["ChamberModel", "CHAMBER_MODELS", "chamber_wall_area", "chamber_state
 
 #: The observers' chamber law: the dissertation's (eq. 4 isothermal / eq. 2 adiabatic) or ours (this module).
 CHAMBER_MODELS = ("dissertation", "ours")
+#: Longest observer step [s] with our chamber: a 1 kHz log is integrated on a sub-grid of this step with the
+#: inputs interpolated linearly (:mod:`pipeline.observe.substep`; the held velocity's left-Riemann position
+#: bias, ~2 kPa on a 2 Hz run at 1 ms, falls with the step).
+OURS_MAX_STEP = 2.5e-4
 #: Longest RK4 sub-step [s].
 MAX_SUBSTEP = 2.5e-4
 #: Most RK4 sub-steps per log sample.

@@ -53,7 +53,8 @@ import numpy as np
 
 from pipeline.errors import BadInputError
 from pipeline.log import Log
-from pipeline.observe.chamber_model import CHAMBER_MODELS, chamber_observer_pneumatic, resolve_chamber_model
+from pipeline.observe.chamber_model import (CHAMBER_MODELS, OURS_MAX_STEP, chamber_observer_pneumatic,
+                                            resolve_chamber_model)
 from pipeline.observe.energy import energy_observer_chemofluidic, energy_observer_pneumatic
 from pipeline.observe.force_error import force_error_observer_chemofluidic, force_error_observer_pneumatic
 from pipeline.observe.kalman import ukf_chemofluidic, ukf_pneumatic
@@ -305,6 +306,8 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
                                         "heat_transfer_coefficient": m.heat_transfer_coefficient,
                                         "land_leak_area": m.land_leak_area, "piston_leak_area": m.piston_leak_area,
                                         "observers": ["energy", "force_error"]}
+    if chamber is not None and max_step is not None:
+        max_step = min(max_step, OURS_MAX_STEP)  # ours integrates on a 0.25 ms sub-grid (chamber_model.py)
     grid = sub_grid(t, max_step) if any(o in observers for o in ("energy", "force_error")) else None
     tf, fine = _on_observer_grid(inputs, grid, max_step, description)
     for name in observers:

@@ -12,7 +12,8 @@ seal, between the chambers).  Their sizes are not rig values; they are fitted he
 - parameters q = (C_peak, A_c / A_max, h, A_land, A_piston): scipy ``least_squares`` (trf, bounds) of
   the replay :func:`pipeline.observe.chamber_model.simulate_chamber_model` (the energy observer's model,
   started at each run's first measured pressures at the wall temperature) driven by the realised valve
-  area, against the measured chamber pressures of every run together.  Scaled so each parameter is O(1)
+  area and passed through the transducers' filter (as in :mod:`pipeline.replay.identify`), against the
+  measured chamber pressures of every run together.  Scaled so each parameter is O(1)
   (h / 30 W/(m^2 K), A_land / 1e-8 m^2, A_piston / 1e-9 m^2).
 
 Identifiability: the land leak acts where the valve is near null (slow runs), the piston leak through
@@ -35,7 +36,8 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import BadInputError
-from pipeline.observe.chamber_model import ChamberModel, read_chamber_model, simulate_chamber_model
+from pipeline.observe.chamber_model import OURS_MAX_STEP, ChamberModel, read_chamber_model, simulate_chamber_model
+from pipeline.observe.substep import on_sub_grid, sub_grid
 from pipeline.observe.valve_input import ValveModel, observer_valve_area, read_valve_model
 from pipeline.physics.params import PneumaticRig
 from pipeline.replay.identify_valve import ValveFit, ValveRun, fit_spool_dynamics, fit_spool_lag, write_valve_model
@@ -69,10 +71,18 @@ def _models(q: np.ndarray) -> tuple[ValveModel, ChamberModel]:
 
 def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig,
                            start: Sequence[float] = _START,
-                           fixed: dict[int, float] | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+                           fixed: dict[int, float] | None = None,
+                           sensor_cutoff_hz: Sequence[float] | None = None,
+                           max_step: float | None = OURS_MAX_STEP) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """(q, std of q, residual RMS per run [Pa]) with q = (C_peak, A_c / A_max, h, A_land, A_piston) (module doc).
 
-    ``fixed``: parameter index -> value held (e.g. {0: C_d, 1: 0.0}: a known constant C_d).  The std is the white-residual one,
+    ``fixed``: parameter index -> value held (e.g. {0: C_d, 1: 0.0}: a known constant C_d).
+    ``sensor_cutoff_hz``: per run, the transducers' filter corner (2nd-order Butterworth,
+    :func:`pipeline.replay.identify.inputs.sensor_filter`), applied to the replay before it is compared
+    with the measured pressures (its 2.25 ms group delay at 100 Hz would otherwise bias h); None or 0: none.
+    ``max_step``: the replay integrates on a sub-grid of the log with the inputs interpolated linearly
+    (:mod:`pipeline.observe.substep`, as the observers with our chamber): a velocity held over a 1 ms sample
+    integrates the position by a left Riemann sum, an O(dt) bias the fit would put into h.  The std is the white-residual one,
     s^2 (J^T J)^-1 (a lower bound: the residual is model error that repeats with the motion).
     """
     from scipy.optimize import least_squares
@@ -80,13 +90,17 @@ def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig,
     fixed = dict(fixed or {})
     free = [i for i in range(5) if i not in fixed]
     scale = np.asarray(PARAMETER_SCALE)
+    from pipeline.replay.identify.inputs import sensor_filter
+
+    cutoffs = list(sensor_cutoff_hz) if sensor_cutoff_hz is not None else [0.0] * len(runs)
     prepared = []
-    for r in runs:
+    for r, fc in zip(runs, cutoffs):
         pa_m, pb_m = np.asarray(r.pressure_a, dtype=float), np.asarray(r.pressure_b, dtype=float)
         ok = np.isfinite(pa_m) & np.isfinite(pb_m)
         if np.count_nonzero(ok) < 100:
             raise BadInputError(f"chamber model: {r.name} needs >= 100 samples of both measured chamber pressures")
-        prepared.append((r, pa_m, pb_m, ok, (float(pa_m[ok][0]), float(pb_m[ok][0]))))
+        prepared.append((r, pa_m, pb_m, ok, (float(pa_m[ok][0]), float(pb_m[ok][0])), float(fc or 0.0),
+                         float(np.median(np.diff(r.time)))))
 
     def full(z):
         q = np.empty(5)
@@ -95,18 +109,24 @@ def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig,
         q[free] = np.asarray(z) * scale[free]
         return q
 
-    def replay(q, r, p0):
+    def replay(q, r, p0, fc, dt):
         valve, chamber = _models(q)
         area = observer_valve_area(r.realised_area, rig, valve)
-        pa, pb, _, _ = simulate_chamber_model(r.time, r.position, r.velocity, area, r.supply_pressure, rig,
-                                              chamber, initial_pressure=p0)
-        return pa, pb
+        grid = sub_grid(r.time, max_step)
+        if grid is None:
+            pa, pb, _, _ = simulate_chamber_model(r.time, r.position, r.velocity, area, r.supply_pressure, rig,
+                                                  chamber, initial_pressure=p0)
+        else:
+            fine = [on_sub_grid(grid, r.time, c) for c in (r.position, r.velocity, area, r.supply_pressure)]
+            pa, pb, _, _ = simulate_chamber_model(grid.time, *fine, rig, chamber, initial_pressure=p0)
+            pa, pb = pa[grid.at_samples], pb[grid.at_samples]
+        return sensor_filter(pa, dt, fc), sensor_filter(pb, dt, fc)
 
     def residual(z):
         q = full(z)
         parts = []
-        for r, pa_m, pb_m, ok, p0 in prepared:
-            pa, pb = replay(q, r, p0)
+        for r, pa_m, pb_m, ok, p0, fc, dt in prepared:
+            pa, pb = replay(q, r, p0, fc, dt)
             parts += [(pa - pa_m)[ok] / 1e5, (pb - pb_m)[ok] / 1e5]
         return np.concatenate(parts)
 
@@ -124,8 +144,8 @@ def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig,
     except np.linalg.LinAlgError:
         std[free] = np.nan
     rms = {}
-    for r, pa_m, pb_m, ok, p0 in prepared:
-        pa, pb = replay(q, r, p0)
+    for r, pa_m, pb_m, ok, p0, fc, dt in prepared:
+        pa, pb = replay(q, r, p0, fc, dt)
         rms[r.name] = float(np.sqrt(np.mean(np.concatenate([(pa - pa_m)[ok], (pb - pb_m)[ok]]) ** 2)))
     return q, std, rms
 
@@ -146,8 +166,11 @@ def identify_chamber_model(logs: Sequence[Any], rig: PneumaticRig, names: Sequen
     else:
         warnings.append("no log has both spool_command and spool_position: spool dynamics not identified")
     base = ValveModel(0.0, 1.0, 0.0, spool_bandwidth_hz=bandwidth, spool_damping=damping)
+    from pipeline.replay.identify.inputs import _sensor_cutoff
+
     runs = [_run_inputs(log, rig, name, base) for log, name in zip(logs, names)]
-    q, std, rms = fit_chamber_model_runs(runs, rig)
+    cutoffs = [_sensor_cutoff(log, rig.name, None, warnings) for log in logs]
+    q, std, rms = fit_chamber_model_runs(runs, rig, sensor_cutoff_hz=cutoffs)
     keys = ("cd_peak", "falloff_fraction", "heat_transfer_coefficient", "land_leak_area", "piston_leak_area")
     fit = ChamberFit(ValveModel(0.0, float(q[0]), float(q[1]), spool_bandwidth_hz=bandwidth, spool_damping=damping),
                      ChamberModel(float(q[2]), float(q[3]), float(q[4])), rig.name,
