@@ -307,6 +307,24 @@ def chamber_observer_pneumatic(time, position, velocity, valve_area, supply_pres
     return pa, pb
 
 
+def chamber_force_error_observer_pneumatic(time, position, velocity, acceleration, valve_area, supply_pressure,
+                                           rig: PneumaticRig, model: ChamberModel | None = None, initial_pressure=None,
+                                           **gain_options: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The force-error observer on our chamber model, in the argument order of
+    :func:`pipeline.observe.force_error.force_error_observer_pneumatic` (``model`` required)."""
+    if model is None:
+        raise BadInputError("the force-error observer on our chamber model needs a ChamberModel")
+    return chamber_observer_pneumatic(time, position, velocity, valve_area, supply_pressure, rig, model,
+                                      initial_pressure, acceleration, **gain_options)
+
+
+def chamber_record(model: ChamberModel) -> dict[str, Any]:
+    """The JSON-ready record of the chamber model a run used (``metrics.observer_inputs.chamber_model``)."""
+    return {"model": "ours (pipeline.observe.chamber_model)", "source": model.source,
+            "heat_transfer_coefficient": model.heat_transfer_coefficient, "land_leak_area": model.land_leak_area,
+            "piston_leak_area": model.piston_leak_area, "observers": ["energy", "force_error"]}
+
+
 def _number(table: dict, key: str, path: Path) -> float:
     entry = table.get(key)
     value = entry.get("value") if isinstance(entry, dict) else entry

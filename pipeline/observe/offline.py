@@ -53,8 +53,8 @@ import numpy as np
 
 from pipeline.errors import BadInputError
 from pipeline.log import Log
-from pipeline.observe.chamber_model import (CHAMBER_MODELS, OURS_MAX_STEP, chamber_observer_pneumatic,
-                                            resolve_chamber_model)
+from pipeline.observe.chamber_model import (CHAMBER_MODELS, OURS_MAX_STEP, chamber_force_error_observer_pneumatic,
+                                            chamber_observer_pneumatic, chamber_record, resolve_chamber_model)
 from pipeline.observe.energy import energy_observer_chemofluidic, energy_observer_pneumatic
 from pipeline.observe.force_error import force_error_observer_chemofluidic, force_error_observer_pneumatic
 from pipeline.observe.kalman import ukf_chemofluidic, ukf_pneumatic
@@ -272,6 +272,7 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
     :mod:`pipeline.observe.chamber_model`; the valve model and the chamber model from one file, ``valve_model``
     or the rig's packaged one).
     """
+    # long: one dispatch for the three observers, the dissertation's chambers and ours, and their sub-grid
     unknown = set(observers) - set(OBSERVERS)
     if unknown:
         raise BadInputError(f"unknown observers {sorted(unknown)}; choose from {OBSERVERS}")
@@ -280,12 +281,11 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
     estimates: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     skipped: dict[str, str] = {}
     timings: dict[str, float] = {}
-    chamber = None
-    if observer_chamber != "dissertation":
-        chamber = _our_chamber(observer_chamber, valve_source, valve_model, rig)
-        if isinstance(chamber, str):
-            reason = chamber
-            return ObserverRun({}, {name: reason for name in observers}, {"reason": reason}, {}, [])
+    chamber = None if observer_chamber == "dissertation" else _our_chamber(observer_chamber, valve_source,
+                                                                           valve_model, rig)
+    if isinstance(chamber, str):
+        return ObserverRun({}, {name: chamber for name in observers}, {"reason": chamber}, {}, [])
+    if chamber is not None:
         valve_model = chamber[0]
     inputs = observer_inputs(log, rig, derivatives, valve_source, valve_model)
     p0 = rig.atmospheric_pressure if initial_pressure is None else initial_pressure
@@ -301,21 +301,15 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
         "ukf_max_samples": ukf_max_samples,
     }
     if chamber is not None:
-        m = chamber[1]
-        description["chamber_model"] = {"model": "ours (pipeline.observe.chamber_model)", "source": m.source,
-                                        "heat_transfer_coefficient": m.heat_transfer_coefficient,
-                                        "land_leak_area": m.land_leak_area, "piston_leak_area": m.piston_leak_area,
-                                        "observers": ["energy", "force_error"]}
-    if chamber is not None and max_step is not None:
-        max_step = min(max_step, OURS_MAX_STEP)  # ours integrates on a 0.25 ms sub-grid (chamber_model.py)
+        description["chamber_model"] = chamber_record(chamber[1])
+        max_step = None if max_step is None else min(max_step, OURS_MAX_STEP)  # ours: a 0.25 ms sub-grid
     grid = sub_grid(t, max_step) if any(o in observers for o in ("energy", "force_error")) else None
     tf, fine = _on_observer_grid(inputs, grid, max_step, description)
     for name in observers:
         start = _time.perf_counter()
         if name == "energy":
             fn = energy_observer_pneumatic if pneumatic else energy_observer_chemofluidic
-            if chamber is not None:
-                fn = partial(chamber_observer_pneumatic, model=chamber[1])
+            fn = fn if chamber is None else partial(chamber_observer_pneumatic, model=chamber[1])
             estimates[name] = fn(tf, fine.position, fine.velocity, fine.valve_area, fine.supply_pressure,
                                  rig, initial_pressure=p0)
         elif name == "force_error":
@@ -330,14 +324,10 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
                 load = np.interp(tf, log.time, log.channel("force"), left=np.nan, right=np.nan)
                 acceleration = measured_force_acceleration(acceleration, load, rig.load.mass)
                 description["force_error_variant"] = "measured force (the log's force channel)"
-            if chamber is not None:
-                estimates[name] = chamber_observer_pneumatic(tf, fine.position, fine.velocity, fine.valve_area,
-                                                             fine.supply_pressure, rig, chamber[1],
-                                                             initial_pressure=p0, acceleration=acceleration)
-            else:
-                estimates[name] = fn(tf, fine.position, fine.velocity,
-                                     acceleration, fine.valve_area, fine.supply_pressure, rig,
-                                     initial_pressure=p0)
+            fn = fn if chamber is None else partial(chamber_force_error_observer_pneumatic, model=chamber[1])
+            estimates[name] = fn(tf, fine.position, fine.velocity,
+                                 acceleration, fine.valve_area, fine.supply_pressure, rig,
+                                 initial_pressure=p0)
         elif name == "ukf":
             if ukf_max_samples is not None and t.size > ukf_max_samples:
                 skipped[name] = (f"log has {t.size} samples, more than ukf_max_samples = {ukf_max_samples} "

@@ -38,7 +38,7 @@ def test_planted_chamber_model_recovered_within_5_percent_from_its_own_data():
     valve = ValveModel(0.0, 0.76, 0.09)
     chamber = ChamberModel(45.0, 1.5e-8, 5e-9)
     runs = [_synthetic_run("slow", 0.5, 4.0, valve, chamber, 1), _synthetic_run("fast", 3.0, 2.0, valve, chamber, 2)]
-    q, std, rms = fit_chamber_model_runs(runs, RIG)
+    q, std, rms = fit_chamber_model_runs(runs, RIG, max_step=None)  # the data are on the log grid too
     planted = (0.76, 0.09, 45.0, 1.5e-8, 5e-9)
     for got, want in zip(q, planted):
         assert got == pytest.approx(want, rel=0.05)
