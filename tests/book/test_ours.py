@@ -31,7 +31,7 @@ def families():
 
 
 def test_claims_link_the_dissertations_families_to_ours(families):
-    assert families["III-ours"].run_options == (("valve_source", "identified"),)
+    assert families["III-ours"].run_options == (("observer_chamber", "ours"), ("valve_source", "identified"))
     assert "III-ours" in families["III-energy-band"].ours and "III-ours" in families["3-3"].ours
     assert "II-ours" in families["2-6"].ours and "II-steam" in families["2-6"].ours
     assert not families["III-energy-band"].run_options  # the dissertation's verdicts: the book's own runs
@@ -79,7 +79,8 @@ def test_unknown_ours_or_run_option_is_bad_input(tmp_path: Path):
     bad.write_text(text.replace('ours = ["III-ours"]', 'ours = ["no-such-family"]', 1), encoding="utf-8")
     with pytest.raises(BadInputError, match="no-such-family"):
         load_claims(bad)
-    bad.write_text(text.replace('run_options = { valve_source = "identified" }', 'run_options = { valve = 1 }'),
+    bad.write_text(text.replace('run_options = { valve_source = "identified", observer_chamber = "ours" }',
+                                'run_options = { valve = 1 }'),
                    encoding="utf-8")
     with pytest.raises(BadInputError, match="unknown run options"):
         load_claims(bad)
