@@ -45,6 +45,7 @@ The UKF runs 2 000 to 5 000 samples/s: logs longer than ``ukf_max_samples``
 from __future__ import annotations
 
 import time as _time
+from functools import partial
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -52,6 +53,8 @@ import numpy as np
 
 from pipeline.errors import BadInputError
 from pipeline.log import Log
+from pipeline.observe.chamber_model import (CHAMBER_MODELS, OURS_MAX_STEP, chamber_force_error_observer_pneumatic,
+                                            chamber_observer_pneumatic, chamber_record, resolve_chamber_model)
 from pipeline.observe.energy import energy_observer_chemofluidic, energy_observer_pneumatic
 from pipeline.observe.force_error import force_error_observer_chemofluidic, force_error_observer_pneumatic
 from pipeline.observe.kalman import ukf_chemofluidic, ukf_pneumatic
@@ -241,11 +244,22 @@ def _on_observer_grid(inputs: ObserverInputs, grid: Any, max_step: float | None,
     return grid.time, fine
 
 
+def _our_chamber(observer_chamber: str, valve_source: str, valve_model: Any, rig: Any) -> tuple[Any, Any] | str:
+    """(valve-model file, ChamberModel) of ``observer_chamber="ours"``, or the reason the observers are skipped."""
+    if observer_chamber not in CHAMBER_MODELS:
+        raise BadInputError(f"observer_chamber must be one of {CHAMBER_MODELS}, got {observer_chamber!r}")
+    if valve_source != "identified":
+        raise BadInputError(f"observer_chamber='ours' needs valve_source='identified' (its C_d(opening) is fitted "
+                            f"with the chamber model), got {valve_source!r}")
+    return resolve_chamber_model(valve_model, rig)
+
+
 def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives: str = "estimated",
                   initial_pressure: Any = DEFAULT_INITIAL_PRESSURE, valve_source: str = DEFAULT_VALVE_SOURCE,
                   observers: tuple[str, ...] = OBSERVERS,
                   ukf_max_samples: int | None = UKF_MAX_SAMPLES,
-                  max_step: float | None = OBSERVER_MAX_STEP, valve_model: Any = None) -> ObserverRun:
+                  max_step: float | None = OBSERVER_MAX_STEP, valve_model: Any = None,
+                  observer_chamber: str = "dissertation") -> ObserverRun:
     """Run the requested observers on ``log`` with ``rig`` (module docstring).
 
     ``max_step`` [s]: on a log coarser than this the energy and force-error observers integrate on a
@@ -253,7 +267,12 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
     recorded in ``inputs["substeps"]`` and the warnings); None integrates on the log's grid.
     ``valve_model``: with ``valve_source="identified"``, a :class:`~pipeline.observe.valve_input.ValveModel`,
     a valve-model file, or None (the rig's packaged model).
+    ``observer_chamber``: ``"dissertation"`` (eq. 4 / eq. 2 chambers) or ``"ours"`` (with ``valve_source=
+    "identified"``: the energy and force-error observers on our chamber model, wall heat and leaks,
+    :mod:`pipeline.observe.chamber_model`; the valve model and the chamber model from one file, ``valve_model``
+    or the rig's packaged one).
     """
+    # long: one dispatch for the three observers, the dissertation's chambers and ours, and their sub-grid
     unknown = set(observers) - set(OBSERVERS)
     if unknown:
         raise BadInputError(f"unknown observers {sorted(unknown)}; choose from {OBSERVERS}")
@@ -262,6 +281,12 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
     estimates: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     skipped: dict[str, str] = {}
     timings: dict[str, float] = {}
+    chamber = None if observer_chamber == "dissertation" else _our_chamber(observer_chamber, valve_source,
+                                                                           valve_model, rig)
+    if isinstance(chamber, str):
+        return ObserverRun({}, {name: chamber for name in observers}, {"reason": chamber}, {}, [])
+    if chamber is not None:
+        valve_model = chamber[0]
     inputs = observer_inputs(log, rig, derivatives, valve_source, valve_model)
     p0 = rig.atmospheric_pressure if initial_pressure is None else initial_pressure
     if isinstance(inputs, str):
@@ -275,12 +300,16 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
         "samples": int(t.size),
         "ukf_max_samples": ukf_max_samples,
     }
+    if chamber is not None:
+        description["chamber_model"] = chamber_record(chamber[1])
+        max_step = None if max_step is None else min(max_step, OURS_MAX_STEP)  # ours: a 0.25 ms sub-grid
     grid = sub_grid(t, max_step) if any(o in observers for o in ("energy", "force_error")) else None
     tf, fine = _on_observer_grid(inputs, grid, max_step, description)
     for name in observers:
         start = _time.perf_counter()
         if name == "energy":
             fn = energy_observer_pneumatic if pneumatic else energy_observer_chemofluidic
+            fn = fn if chamber is None else partial(chamber_observer_pneumatic, model=chamber[1])
             estimates[name] = fn(tf, fine.position, fine.velocity, fine.valve_area, fine.supply_pressure,
                                  rig, initial_pressure=p0)
         elif name == "force_error":
@@ -295,6 +324,7 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
                 load = np.interp(tf, log.time, log.channel("force"), left=np.nan, right=np.nan)
                 acceleration = measured_force_acceleration(acceleration, load, rig.load.mass)
                 description["force_error_variant"] = "measured force (the log's force channel)"
+            fn = fn if chamber is None else partial(chamber_force_error_observer_pneumatic, model=chamber[1])
             estimates[name] = fn(tf, fine.position, fine.velocity,
                                  acceleration, fine.valve_area, fine.supply_pressure, rig,
                                  initial_pressure=p0)
