@@ -7,6 +7,8 @@ silently turned into NaN estimates.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from ..errors import BadInputError
@@ -81,3 +83,33 @@ def check_rig(rig, expected: type, what: str) -> None:
         raise BadInputError(f"rig {rig.name!r}: piston areas and stroke must be > 0")
     if not rig.valve.discharge_coefficient > 0.0:
         raise BadInputError(f"rig {rig.name!r}: valve discharge coefficient must be > 0")
+
+
+class ServoInputs(NamedTuple):
+    """The checked inputs of a pneumatic chamber model (:func:`servo_inputs`), SI units."""
+
+    time: np.ndarray  # s
+    position: np.ndarray  # m
+    velocity: np.ndarray  # m/s
+    valve_area: np.ndarray  # m^2, signed
+    supply_pressure: np.ndarray  # Pa absolute
+    pa0: float  # Pa absolute
+    pb0: float  # Pa absolute
+
+
+def servo_inputs(rig, what: str, time, position, velocity, valve_area, supply_pressure,
+                 initial_pressure) -> ServoInputs:
+    """The rig (a ``PneumaticRig``) and the arrays every pneumatic chamber model takes (Ch. III eqs. 2-5), checked.
+
+    One place for what the energy and force-error observers, our chamber model and the chamber replay
+    all check first; ``what`` names the caller in the error.
+    """
+    from pipeline.physics.params import PneumaticRig
+
+    check_rig(rig, PneumaticRig, what)
+    t = time_axis(time)
+    n = t.size
+    pa0, pb0 = initial_pressures(initial_pressure, rig.atmospheric_pressure)
+    return ServoInputs(t, channel(position, "position", n), channel(velocity, "velocity", n),
+                       channel(valve_area, "valve_area", n), pressure_channel(supply_pressure, "supply_pressure", n),
+                       pa0, pb0)

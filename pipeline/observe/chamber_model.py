@@ -271,15 +271,10 @@ def simulate_chamber_model(time, position, velocity, valve_area, supply_pressure
     (Ch. III eq. 10 correction, gains as :func:`pipeline.observe.force_error.force_error_gains`), else the
     energy-based observer's open-loop model.
     """
-    _inputs.check_rig(rig, PneumaticRig, "our chamber model")
     _check_model(model, model.source or "chamber model")
-    t = _inputs.time_axis(time)
+    t, x, v, a, ps, pa0, pb0 = _inputs.servo_inputs(rig, "our chamber model", time, position, velocity, valve_area,
+                                                    supply_pressure, initial_pressure)
     n = t.size
-    x = _inputs.channel(position, "position", n)
-    v = _inputs.channel(velocity, "velocity", n)
-    a = _inputs.channel(valve_area, "valve_area", n)
-    ps = _inputs.pressure_channel(supply_pressure, "supply_pressure", n)
-    pa0, pb0 = _inputs.initial_pressures(initial_pressure, rig.atmospheric_pressure)
     t_w = float(rig.gas.temperature)
     ta0, tb0 = (t_w, t_w) if initial_temperature is None else _inputs.initial_pressures(initial_temperature, t_w)
     correct = acceleration is not None

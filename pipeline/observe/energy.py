@@ -224,14 +224,9 @@ def energy_observer_pneumatic(time, position, velocity, valve_area, supply_press
     held at sample k.  Raises :class:`~pipeline.errors.BadInputError` on bad
     shapes, non-finite values or a wrong rig type.
     """
-    _inputs.check_rig(rig, PneumaticRig, "energy_observer_pneumatic")
-    t = _inputs.time_axis(time)
+    t, x, v, a, ps, pa0, pb0 = _inputs.servo_inputs(rig, "energy_observer_pneumatic", time, position, velocity, valve_area,
+                                                    supply_pressure, initial_pressure)
     n = t.size
-    x = _inputs.channel(position, "position", n)
-    v = _inputs.channel(velocity, "velocity", n)
-    a = _inputs.channel(valve_area, "valve_area", n)
-    ps = _inputs.pressure_channel(supply_pressure, "supply_pressure", n)
-    pa0, pb0 = _inputs.initial_pressures(initial_pressure, rig.atmospheric_pressure)
     gas = rig.gas
     oc = orifice_constants(gas.gas_constant, gas.temperature, gas.gamma)
     return _run_pneumatic(t, x, v, a, ps, pa0, pb0, rig.cylinder, rig.valve.discharge_coefficient,

@@ -301,15 +301,10 @@ def force_error_observer_pneumatic(time, position, velocity, acceleration, valve
     ``gain_split`` (None = the text's case analysis, or theta in [0, 1]) picks
     the member of the eq. (18) family, see :func:`force_error_gains`.
     """
-    _inputs.check_rig(rig, PneumaticRig, "force_error_observer_pneumatic")
-    t = _inputs.time_axis(time)
+    t, x, v, a, ps, pa0, pb0 = _inputs.servo_inputs(rig, "force_error_observer_pneumatic", time, position, velocity, valve_area,
+                                                    supply_pressure, initial_pressure)
     n = t.size
-    x = _inputs.channel(position, "position", n)
-    v = _inputs.channel(velocity, "velocity", n)
     acc = _inputs.channel(acceleration, "acceleration", n)
-    a = _inputs.channel(valve_area, "valve_area", n)
-    ps = _inputs.pressure_channel(supply_pressure, "supply_pressure", n)
-    pa0, pb0 = _inputs.initial_pressures(initial_pressure, rig.atmospheric_pressure)
     limit = float(gain_rate_limit)
     if not limit > 0.0:
         raise BadInputError(f"gain_rate_limit must be > 0 1/s, got {gain_rate_limit!r}")

@@ -40,7 +40,8 @@ from pipeline.observe.chamber_model import OURS_MAX_STEP, ChamberModel, read_cha
 from pipeline.observe.substep import on_sub_grid, sub_grid
 from pipeline.observe.valve_input import ValveModel, observer_valve_area, read_valve_model
 from pipeline.physics.params import PneumaticRig
-from pipeline.replay.identify_valve import ValveFit, ValveRun, fit_spool_dynamics, fit_spool_lag, write_valve_model
+from pipeline.replay.identify_valve import (ValveFit, ValveRun, fit_spool_dynamics, fit_spool_lag, logs_of_one_rig,
+                                            write_valve_model)
 
 __all__ = ["ChamberFit", "fit_chamber_model_runs", "identify_chamber_model", "write_valve_chamber_model",
            "identify_chamber_model_to_file", "PARAMETER_SCALE"]
@@ -215,15 +216,7 @@ def write_valve_chamber_model(fit: ChamberFit, path: str | os.PathLike, sources:
 def identify_chamber_model_to_file(paths: Sequence[str | os.PathLike], output: str | os.PathLike,
                                    rig_name: str | None = None) -> int:
     """``identify --valve-model --chamber-model``: read the logs, fit, print, write ``output``."""
-    from pipeline.ingest import read_log
-    from pipeline.physics.params import load_rig
-
-    logs = [read_log(p) for p in paths]
-    rigs = {str(log.metadata.get("rig", "")) for log in logs}
-    rig_id = rig_name or (rigs.pop() if len(rigs) == 1 else None)
-    if not rig_id:
-        raise BadInputError(f"logs of several rigs {sorted(rigs)}: fit one rig at a time or pass --rig")
-    rig = load_rig(rig_id)
+    logs, rig_id, rig = logs_of_one_rig(paths, rig_name)
     if not isinstance(rig, PneumaticRig):
         raise BadInputError(f"--chamber-model needs a pneumatic (Ch. III) rig, got {rig_id!r}")
     names = [Path(p).stem for p in paths]

@@ -245,9 +245,11 @@ def write_valve_model(fit: ValveFit, path: str | os.PathLike, sources: str = "")
     return out
 
 
-def identify_valve_model_to_file(paths: Sequence[str | os.PathLike], output: str | os.PathLike,
-                                 rig_name: str | None = None) -> int:
-    """``identify --valve-model``: read the logs, fit, print the model and residuals, write ``output``."""
+def logs_of_one_rig(paths: Sequence[str | os.PathLike], rig_name: str | None = None) -> tuple[list, str, Any]:
+    """The logs at ``paths``, their one rig's id and the rig (``rig_name`` overrides the logs' ``rig``).
+
+    A fit over runs of several rigs is refused (:class:`BadInputError`): each rig has its own valve.
+    """
     from pipeline.ingest import read_log
     from pipeline.physics.params import load_rig
 
@@ -256,7 +258,13 @@ def identify_valve_model_to_file(paths: Sequence[str | os.PathLike], output: str
     rig_id = rig_name or (rigs.pop() if len(rigs) == 1 else None)
     if not rig_id:
         raise BadInputError(f"logs of several rigs {sorted(rigs)}: fit one rig at a time or pass --rig")
-    rig = load_rig(rig_id)
+    return logs, rig_id, load_rig(rig_id)
+
+
+def identify_valve_model_to_file(paths: Sequence[str | os.PathLike], output: str | os.PathLike,
+                                 rig_name: str | None = None) -> int:
+    """``identify --valve-model``: read the logs, fit, print the model and residuals, write ``output``."""
+    logs, rig_id, rig = logs_of_one_rig(paths, rig_name)
     names = [Path(p).stem for p in paths]
     if isinstance(rig, PneumaticRig):
         fit = identify_valve_model(logs, rig, names)

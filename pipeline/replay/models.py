@@ -264,14 +264,9 @@ def replay_pneumatic_chambers(time, position, velocity, valve_area, supply_press
     """
     from pipeline.observe import _inputs
 
-    _inputs.check_rig(rig, PneumaticRig, "replay_pneumatic_chambers")
-    t = _inputs.time_axis(time)
+    t, x, v, a, ps, pa0, pb0 = _inputs.servo_inputs(rig, "replay_pneumatic_chambers", time, position, velocity, valve_area,
+                                                    supply_pressure, initial_pressure)
     n = t.size
-    x = _inputs.channel(position, "position", n)
-    v = _inputs.channel(velocity, "velocity", n)
-    a = _inputs.channel(valve_area, "valve_area", n)
-    ps = _inputs.pressure_channel(supply_pressure, "supply_pressure", n)
-    pa0, pb0 = _inputs.initial_pressures(initial_pressure, rig.atmospheric_pressure)
     gas = rig.gas
     gamma = gas.gamma if chamber_gamma is None else float(chamber_gamma)
     oc = orifice_constants(gas.gas_constant, gas.temperature, gas.gamma)
