@@ -57,6 +57,7 @@ power gain).  The tuners minimise it.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -137,14 +138,26 @@ def surrogate(spectrum: PositionSpectrum, rng: np.random.Generator) -> tuple[np.
     return (np.fft.irfft(coef, n), np.fft.irfft(coef * w, n), np.fft.irfft(coef * w * w, n))
 
 
+@functools.lru_cache(maxsize=4)
+def _taper(n: int) -> tuple[np.ndarray, float, np.ndarray, float]:
+    """(centred sample index kc, kc . kc, Hann window, window . window) of an ``n``-sample segment.
+
+    The same arrays and dot products every segment of a Welch average recomputed (the same bits: a
+    function of ``n`` only); computed once, since each ``np.dot`` goes to the threaded BLAS, ~2 ms of CPU
+    per 2**15-sample call on this loaded 2-core machine (measured), 2 of the 3 per segment.
+    """
+    kc = np.arange(n, dtype=float) - 0.5 * (n - 1)
+    window = np.hanning(n)
+    kc.flags.writeable = window.flags.writeable = False
+    return kc, float(np.dot(kc, kc)), window, float(np.dot(window, window))
+
+
 def _tapered_power(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hann-tapered periodogram of ``y`` minus its least-squares line (module docstring)."""
-    n = y.size
-    kc = np.arange(n, dtype=float) - 0.5 * (n - 1)
-    slope = float(np.dot(kc, y) / np.dot(kc, kc))
+    kc, kk, window, ww = _taper(y.size)
+    slope = float(np.dot(kc, y) / kk)
     detrended = y - y.mean() - slope * kc
-    window = np.hanning(n)
-    return np.abs(np.fft.rfft(detrended * window)) ** 2 / float(np.dot(window, window)), detrended
+    return np.abs(np.fft.rfft(detrended * window)) ** 2 / ww, detrended
 
 
 def _welch_power(y: np.ndarray, length: int) -> tuple[np.ndarray, float, int]:

@@ -91,7 +91,8 @@ def rounded_frame(frame: Any, groups: Iterable[str]) -> tuple[Any, dict[str, int
     return frame, decimals
 
 
-def derived_parquet_table(frame: Any, metadata: dict[str, str], groups: Iterable[str], schema: Any = None) -> Any:
+def derived_parquet_table(frame: Any, metadata: dict[str, str], groups: Iterable[str], schema: Any = None,
+                          rounded: tuple[Any, dict[str, int]] | None = None) -> Any:
     """The ``pyarrow.Table`` of derived.parquet rows: ``frame`` (index = time [s]) with a ``time`` column.
 
     The columns of the channel ``groups`` (``condition``, ``observer``, ``replay``: what the run computed)
@@ -99,10 +100,12 @@ def derived_parquet_table(frame: Any, metadata: dict[str, str], groups: Iterable
     every estimate's error and the sensors' steps), the conditioned input channels are kept bit for bit.
     Schema metadata: ``pipeline.units`` (channel -> SI unit), ``pipeline.decimals`` (rounded column ->
     decimals) and ``pipeline.<key>`` of ``metadata``; ``schema`` (a previous window's) is reused as is.
+    ``rounded``: ``rounded_frame(frame, groups)`` when the caller has it already (the streaming run feeds the
+    same rounded rows to the report's envelopes), so the columns are rounded once.
     """
     import pyarrow as pa
 
-    frame, decimals = rounded_frame(frame, groups)
+    frame, decimals = rounded_frame(frame, groups) if rounded is None else rounded
     flat = frame.reset_index(names="time")
     if schema is not None:
         return pa.Table.from_pandas(flat, schema=schema, preserve_index=False)

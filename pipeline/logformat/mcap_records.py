@@ -24,6 +24,12 @@ from pipeline.errors import BadInputError
 __all__ = ["McapChannel", "McapSchema", "write_chunked_mcap"]
 
 _MAGIC = b"\x89MCAP0\r\n"
+#: Opcodes and fixed heads of the Message and MessageIndex records (the MCAP specification; the bytes
+#: ``mcap.records`` writes): opcode, record length, then channel id, sequence, log time, publish time /
+#: channel id, byte length of the (time, offset) pairs.
+_OP_MESSAGE, _OP_MESSAGE_INDEX = 0x05, 0x07
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_INDEX_HEAD = struct.Struct("<BQHI")
 
 
 @dataclass(frozen=True)
@@ -95,28 +101,31 @@ class _Chunks:
         self.span: list[int | None] = [None, None]
 
     def add(self, cid: int, stamp: int, sequence: int, payload: bytes) -> None:
-        from mcap.records import Message
-
-        chunk, span, times = self.chunk, self.span, self.times
-        channel = self.channel_records[cid]
-        if channel.schema_id and channel.schema_id not in self.written_schemas:
-            self.schema_records[channel.schema_id].write(chunk)
-            self.written_schemas.add(channel.schema_id)
+        chunk, span = self.chunk, self.span
         if cid not in self.written_channels:
+            channel = self.channel_records[cid]
+            if channel.schema_id and channel.schema_id not in self.written_schemas:
+                self.schema_records[channel.schema_id].write(chunk)
+                self.written_schemas.add(channel.schema_id)
             channel.write(chunk)
             self.written_channels.add(cid)
         self.index.setdefault(cid, []).append((stamp, chunk.count))
-        Message(channel_id=cid, sequence=sequence, log_time=stamp, publish_time=stamp, data=payload).write(chunk)
+        # the bytes of mcap.records.Message(...).write(chunk), in one write (its seven calls per message and
+        # the length patch cost ~0.1 ms, a few CPU-us per derived sample; tests/logformat checks the records)
+        chunk.write(_MESSAGE_HEAD.pack(_OP_MESSAGE, 22 + len(payload), cid, sequence, stamp, stamp))
+        chunk.write(payload)
         self.counts[cid] += 1
-        span[0] = stamp if span[0] is None else min(span[0], stamp)
-        span[1] = stamp if span[1] is None else max(span[1], stamp)
-        times["first"] = stamp if times["first"] is None else min(times["first"], stamp)
-        times["last"] = stamp if times["last"] is None else max(times["last"], stamp)
+        if span[0] is None:
+            span[0] = span[1] = stamp
+        elif stamp < span[0]:
+            span[0] = stamp
+        elif stamp > span[1]:
+            span[1] = stamp
         if chunk.count >= self.chunk_size:
             self.close()
 
     def close(self) -> None:
-        from mcap.records import Chunk, ChunkIndex, MessageIndex
+        from mcap.records import Chunk, ChunkIndex
 
         index, span, rb, out = self.index, self.span, self.rb, self.out
         if not index:
@@ -132,7 +141,9 @@ class _Chunks:
         offsets = {}
         for cid in sorted(index):
             offsets[cid] = out.offset + rb.count
-            MessageIndex(channel_id=cid, records=index[cid]).write(rb)
+            records = index[cid]  # mcap.records.MessageIndex(cid, records).write(rb), packed at once
+            rb.write(_INDEX_HEAD.pack(_OP_MESSAGE_INDEX, 6 + 16 * len(records), cid, 16 * len(records)))
+            rb.write(struct.pack(f"<{2 * len(records)}Q", *(x for pair in records for x in pair)))
         index_blob = rb.end()
         out.emit(index_blob)
         self.chunk_indexes.append(ChunkIndex(
@@ -140,6 +151,9 @@ class _Chunks:
             message_index_offsets=offsets, message_index_length=len(index_blob), compression=self.kind,
             compressed_size=len(compressed), uncompressed_size=len(data)))
         index.clear()
+        times = self.times  # the file's first / last message times (the summary's statistics)
+        times["first"] = span[0] if times["first"] is None else min(times["first"], span[0])
+        times["last"] = span[1] if times["last"] is None else max(times["last"], span[1])
         span[0] = span[1] = None
 
 

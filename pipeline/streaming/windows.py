@@ -334,10 +334,11 @@ class WindowRun:
         def written():
             for frame in self.frames():
                 start = _time.perf_counter()
-                parquet.write(frame)
+                rounded = rounded_frame(frame, names["groups"])  # the values derived.parquet holds, rounded once
+                parquet.write(frame, rounded)
                 writing["parquet"] += _time.perf_counter() - start
                 start = _time.perf_counter()
-                envelopes.feed(rounded_frame(frame, names["groups"])[0])  # the values derived.parquet holds
+                envelopes.feed(rounded[0])  # the report's envelopes of the same values
                 writing["envelopes"] += _time.perf_counter() - start
                 yield frame
 

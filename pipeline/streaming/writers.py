@@ -54,12 +54,13 @@ class ParquetRows:
         rest = table.slice(rows)
         self.pending, self.rows = ([rest] if rest.num_rows else []), rest.num_rows
 
-    def write(self, frame: pd.DataFrame) -> None:
+    def write(self, frame: pd.DataFrame, rounded: tuple[pd.DataFrame, dict[str, int]] | None = None) -> None:
+        """The next rows; ``rounded``: ``rounded_frame(frame, groups)`` if the caller has it already."""
         import pyarrow.parquet as pq
 
         from pipeline.logformat.derived import PARQUET_OPTIONS, PARQUET_ROW_GROUP_ROWS, derived_parquet_table
 
-        table = derived_parquet_table(frame, self.tags, self.groups, self.schema)
+        table = derived_parquet_table(frame, self.tags, self.groups, self.schema, rounded)
         if self.writer is None:
             self.schema = table.schema
             self.writer = pq.ParquetWriter(self.path, self.schema, **PARQUET_OPTIONS)

@@ -54,18 +54,18 @@ def test_failing_mcap_write_leaves_nothing(tmp_path, monkeypatch):
 
 
 def test_failing_v2_write_leaves_nothing(tmp_path, monkeypatch):
-    from mcap.records import Message
+    from pipeline.logformat.mcap_records import _Chunks
 
     calls = {"n": 0}
-    original = Message.write
+    original = _Chunks.add  # one call per message record (packed there, not by mcap.records.Message.write)
 
-    def write(self, builder):
+    def add(self, *args):
         calls["n"] += 1
         if calls["n"] == 30:  # mid-file: several chunks already in the temporary file
             raise Boom("disk full")
-        return original(self, builder)
+        return original(self, *args)
 
-    monkeypatch.setattr(Message, "write", write)
+    monkeypatch.setattr(_Chunks, "add", add)
     with pytest.raises(Boom):
         write_mcap(make_log(), tmp_path / "run.mcap", chunk_size=512, samples_per_message=10)
     assert calls["n"] == 30
