@@ -4,7 +4,8 @@ Why not ``mcap.writer.Writer``: it compresses chunks at zstd's default level
 (3) with no way to choose; the native v2 logs are written once and read
 many times, and zstd level 19 makes them ~30 % smaller (measured on the
 shipped pneumatic logs: 634 -> 452 kB of chunks).  Everything else follows
-that writer: records serialised by ``mcap.records``, schemas and channels at
+that writer: records serialised by ``mcap.records`` (Message and MessageIndex records, one per
+message / channel and chunk, packed here to the same bytes in one ``struct`` call), schemas and channels at
 the start of the first chunk that uses them, one **message index per channel
 per chunk** (what @mcap/core's ``McapIndexedReader`` and Foxglove need),
 chunk / metadata indexes, statistics, summary offsets, chunk, data-section
