@@ -71,10 +71,11 @@ def initial_pressures(initial_pressure, atmospheric_pressure: float) -> tuple[fl
     return float(a[0]), float(a[1])
 
 
-def check_rig(rig, expected: type, what: str) -> None:
-    """The rig must be the expected NamedTuple with positive dead volumes and areas."""
+def check_rig(rig, expected: type | tuple[type, ...], what: str) -> None:
+    """The rig must be the expected NamedTuple (or one of them) with positive dead volumes and areas."""
     if not isinstance(rig, expected):
-        raise BadInputError(f"{what} needs a {expected.__name__}, got {type(rig).__name__}")
+        names = " or ".join(e.__name__ for e in (expected if isinstance(expected, tuple) else (expected,)))
+        raise BadInputError(f"{what} needs a {names}, got {type(rig).__name__}")
     cyl = rig.cylinder
     if not (cyl.dead_volume_a > 0.0 and cyl.dead_volume_b > 0.0):
         raise BadInputError(f"rig {rig.name!r}: dead volumes must be > 0 m^3 for the chamber ODE "
@@ -98,15 +99,16 @@ class ServoInputs(NamedTuple):
 
 
 def servo_inputs(rig, what: str, time, position, velocity, valve_area, supply_pressure,
-                 initial_pressure) -> ServoInputs:
+                 initial_pressure, kinds: type | tuple[type, ...] | None = None) -> ServoInputs:
     """The rig (a ``PneumaticRig``) and the arrays every pneumatic chamber model takes (Ch. III eqs. 2-5), checked.
 
     One place for what the energy and force-error observers, our chamber model and the chamber replay
-    all check first; ``what`` names the caller in the error.
+    all check first; ``what`` names the caller in the error.  ``kinds``: the rig types accepted (default
+    ``PneumaticRig``; our chamber model takes the Ch. IV ``ChemofluidicRig`` too).
     """
     from pipeline.physics.params import PneumaticRig
 
-    check_rig(rig, PneumaticRig, what)
+    check_rig(rig, kinds or PneumaticRig, what)
     t = time_axis(time)
     n = t.size
     pa0, pb0 = initial_pressures(initial_pressure, rig.atmospheric_pressure)

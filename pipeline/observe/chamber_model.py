@@ -59,6 +59,7 @@ rate of the sample (outflow, wall heat, correction gain; at most :data:`MAX_SUBS
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tomllib
@@ -71,14 +72,15 @@ from numba import njit
 
 from ..errors import BadInputError
 from ..physics.orifice import orifice_mass_flow
-from ..physics.params import PneumaticRig
+from ..physics.params import ChemofluidicRig, PneumaticRig
 from . import _inputs
 from ._ode import VOLUME_FLOOR
 from .energy import held_volumes
 from .force_error import DEFAULT_GAIN_RATE_LIMIT, bounded_gains, pressure_force_from_motion
 
-__all__ = ["ChamberModel", "CHAMBER_MODELS", "chamber_wall_area", "chamber_state_rates", "chamber_observer_pneumatic",
-           "simulate_chamber_model", "read_chamber_model", "MAX_SUBSTEP"]
+__all__ = ["ChamberModel", "CHAMBER_MODELS", "chamber_wall_area", "chamber_state_rates", "chamber_observer",
+           "chamber_observer_pneumatic", "simulate_chamber_model", "chemofluidic_chamber_constants",
+           "read_chamber_model", "MAX_SUBSTEP"]
 
 #: The observers' chamber law: the dissertation's (eq. 4 isothermal / eq. 2 adiabatic) or ours (this module).
 CHAMBER_MODELS = ("dissertation", "ours")
@@ -97,12 +99,19 @@ _MASS_FLOOR = 1e-12
 
 @dataclass(frozen=True)
 class ChamberModel:
-    """h [W/(m^2 K)] and the effective leak areas [m^2] of our chamber model (module docstring)."""
+    """h [W/(m^2 K)] and the effective leak areas [m^2] of our chamber model (module docstring).
+
+    ``vent_leak_area``: each chamber to the exhaust (the Ch. IV fittings' leak, :mod:`pipeline.emulate`);
+    ``inflow_temperature`` [K]: the temperature at which the Ch. IV hot gas enters a chamber (its mass
+    H / (c_p T_in)); 0: the rig's valve gas temperature.  Both unused (0) on the pneumatic rig.
+    """
 
     heat_transfer_coefficient: float
     land_leak_area: float
     piston_leak_area: float
     source: str = ""
+    vent_leak_area: float = 0.0
+    inflow_temperature: float = 0.0
 
 
 @njit(cache=True)
@@ -112,25 +121,35 @@ def chamber_wall_area(volume, chamber_area, bore_area):
 
 
 @njit(cache=True)
-def _path(area, p_ext, t_ext, p_ch, t_ch, r, g):
-    """(mass flow into the chamber [kg/s], its enthalpy flow [W]/(c_p)) through one path: T_up by direction."""
+def _path(area, p_ext, t_ext, p_ch, t_ch, r, g, t_flow, t_phi):
+    """(mass flow into the chamber [kg/s], its enthalpy flow [W]/(c_p)) through one path: T_up by direction.
+
+    ``t_flow`` 0: air (Ch. III), the orifice law at T_up and enthalpy c_p T_up per kg.  ``t_flow`` > 0: the
+    Ch. IV products (eqs. 7, 17), the orifice law at the valve gas temperature ``t_flow`` carrying
+    phi = c_p ``t_phi`` per kg, and the mass that enthalpy is, H / (c_p T_up), moved at the upstream gas's
+    temperature (the truth plant's bookkeeping, :mod:`pipeline.emulate.chemofluidic_plant`).
+    """
     if area <= 0.0:
         return 0.0, 0.0
     t_up = t_ext if p_ext >= p_ch else t_ch
+    if t_flow > 0.0:
+        e = orifice_mass_flow(area, p_ext, p_ch, t_flow, r, g) * t_phi
+        return e / t_up, e
     m = orifice_mass_flow(area, p_ext, p_ch, t_up, r, g)
     return m, t_up * m
 
 
 @njit(cache=True)
 def chamber_state_rates(pa, ma, pb, mb, va, vb, dva, dvb, eff, ps, p_atm, t_s, t_w, r, g, h, land, piston,
-                        bore, k1, k2, force, area_a, area_b):
+                        bore, k1, k2, force, area_a, area_b, vent=0.0, t_flow=0.0, t_phi=0.0):
     """d/dt of (P_a, m_a, P_b, m_b), eqs. (C1)-(C3) of the module docstring, plus the k_i dF correction.
 
     ``eff`` the signed effective valve area C_d(A) A [m^2] (+: A to supply, B to exhaust); ``ps`` supply,
-    ``p_atm`` exhaust [Pa]; ``t_s`` supply, ``t_w`` wall (and exhaust air) temperature [K]; ``h``
-    [W/(m^2 K)], ``land`` / ``piston`` leak areas [m^2]; ``bore`` the bore area [m^2]; ``k1``, ``k2``
-    [Pa/(N s)] the force-error gains with ``force`` the pressure force the motion requires (0, 0 for the
-    energy observer).
+    ``p_atm`` exhaust [Pa]; ``t_s`` supply (Ch. IV: the inflowing gas), ``t_w`` wall (and exhaust air)
+    temperature [K]; ``h`` [W/(m^2 K)], ``land`` / ``piston`` / ``vent`` (each chamber to the exhaust,
+    Ch. IV) leak areas [m^2]; ``bore`` the bore area [m^2]; ``k1``, ``k2`` [Pa/(N s)] the force-error
+    gains with ``force`` the pressure force the motion requires (0, 0 for the energy observer);
+    ``t_flow``, ``t_phi`` the flow law of :func:`_path` (0: air).
     """
     ta = pa * va / (ma * r)
     tb = pb * vb / (mb * r)
@@ -138,11 +157,11 @@ def chamber_state_rates(pa, ma, pb, mb, va, vb, dva, dvb, eff, ps, p_atm, t_s, t
     exh_b = sup_a
     sup_b = (-eff if eff < 0.0 else 0.0) + land
     exh_a = sup_b
-    m1, e1 = _path(sup_a, ps, t_s, pa, ta, r, g)
-    m2, e2 = _path(exh_a, p_atm, t_w, pa, ta, r, g)
-    m3, e3 = _path(sup_b, ps, t_s, pb, tb, r, g)
-    m4, e4 = _path(exh_b, p_atm, t_w, pb, tb, r, g)
-    m5, e5 = _path(piston, pb, tb, pa, ta, r, g)  # B -> A through the seal
+    m1, e1 = _path(sup_a, ps, t_s, pa, ta, r, g, t_flow, t_phi)
+    m2, e2 = _path(exh_a + vent, p_atm, t_w, pa, ta, r, g, t_flow, t_phi)
+    m3, e3 = _path(sup_b, ps, t_s, pb, tb, r, g, t_flow, t_phi)
+    m4, e4 = _path(exh_b + vent, p_atm, t_w, pb, tb, r, g, t_flow, t_phi)
+    m5, e5 = _path(piston, pb, tb, pa, ta, r, g, t_flow, t_phi)  # B -> A through the seal
     qa = h * chamber_wall_area(va, area_a, bore) * (ta - t_w) if h > 0.0 else 0.0
     qb = h * chamber_wall_area(vb, area_b, bore) * (tb - t_w) if h > 0.0 else 0.0
     dpa = (g * r * (e1 + e2 + e5) - (g - 1.0) * qa - g * pa * dva) / va
@@ -159,11 +178,11 @@ def chamber_state_rates(pa, ma, pb, mb, va, vb, dva, dvb, eff, ps, p_atm, t_s, t
 
 
 @njit(cache=True)
-def _fastest_rate(pa, ma, pb, mb, va, vb, eff, r, g, h, land, piston, bore, area_a, area_b, k1, k2):
+def _fastest_rate(pa, ma, pb, mb, va, vb, eff, r, g, h, land, piston, bore, area_a, area_b, k1, k2, vent):
     """An upper estimate of the sample's fastest rate [1/s]: choked outflow, wall heat, correction."""
     ta = max(pa * va / (ma * r), 1.0)
     tb = max(pb * vb / (mb * r), 1.0)
-    area = abs(eff) + 2.0 * land + piston
+    area = abs(eff) + 2.0 * land + piston + vent
     flow = g * area * math.sqrt(r * max(ta, tb)) * 0.7 / min(va, vb)
     cv = r / (g - 1.0)
     heat = 0.0
@@ -186,23 +205,25 @@ def _volumes(x, v, cylinder):
 
 
 @njit(cache=True)
-def _rates_at(tau, y0, y1, y2, y3, x, v, cylinder, eff, ps, p_atm, t_s, t_w, r, g, h, land, piston, k1, k2, force):
+def _rates_at(tau, y0, y1, y2, y3, x, v, cylinder, eff, ps, p_atm, t_s, t_w, r, g, h, land, piston, k1, k2, force,
+              vent, t_flow, t_phi):
     va, vb, dva, dvb = _volumes(x + v * tau, v, cylinder)
     return chamber_state_rates(y0, y1, y2, y3, va, vb, dva, dvb, eff, ps, p_atm, t_s, t_w, r, g, h, land, piston,
-                               cylinder.area_a, k1, k2, force, cylinder.area_a, cylinder.area_b)
+                               cylinder.area_a, k1, k2, force, cylinder.area_a, cylinder.area_b, vent, t_flow, t_phi)
 
 
 @njit(cache=True)
-def _advance(pa, ma, pb, mb, x, v, cylinder, eff, ps, p_atm, t_s, t_w, r, g, h, land, piston, k1, k2, force, dt):
+def _advance(pa, ma, pb, mb, x, v, cylinder, eff, ps, p_atm, t_s, t_w, r, g, h, land, piston, k1, k2, force, dt,
+             vent, t_flow, t_phi):
     """RK4 over ``dt``: position x + v tau inside the sample (the volume moves with it, so T = P V / (m R)
     stays the gas law's at every stage); sub-steps of at most MAX_SUBSTEP and _STEP_RATE / rate."""
     va, vb, _, _ = _volumes(x, v, cylinder)
     rate = _fastest_rate(pa, ma, pb, mb, va, vb, eff, r, g, h, land, piston, cylinder.area_a, cylinder.area_a,
-                         cylinder.area_b, k1, k2)
+                         cylinder.area_b, k1, k2, vent)
     n = int(math.ceil(max(dt / MAX_SUBSTEP, dt * rate / _STEP_RATE) - 1e-9))
     n = min(max(n, 1), MAX_SUBSTEPS_PER_SAMPLE)
     s = dt / n
-    args = (x, v, cylinder, eff, ps, p_atm, t_s, t_w, r, g, h, land, piston, k1, k2, force)
+    args = (x, v, cylinder, eff, ps, p_atm, t_s, t_w, r, g, h, land, piston, k1, k2, force, vent, t_flow, t_phi)
     tau = 0.0
     for _ in range(n):
         a1, b1, c1, d1 = _rates_at(tau, pa, ma, pb, mb, *args)
@@ -221,7 +242,7 @@ def _advance(pa, ma, pb, mb, x, v, cylinder, eff, ps, p_atm, t_s, t_w, r, g, h, 
 
 @njit(cache=True)
 def _run(time, x, v, acc, area, ps, pa0, pb0, ta0, tb0, cylinder, load, cd, p_atm, t_s, t_w, r, g, h, land, piston,
-         correct, rate_limit, split):
+         correct, rate_limit, split, vent, t_flow, t_phi):
     """The chamber model (and, ``correct``, the force-error correction) over a log; returns (P_a, P_b, T_a, T_b)."""
     n = time.size
     out_pa = np.empty(n)
@@ -244,7 +265,7 @@ def _run(time, x, v, acc, area, ps, pa0, pb0, ta0, tb0, cylinder, load, cd, p_at
             force = pressure_force_from_motion(v[k], acc[k], p_atm, cylinder, load)
         p_s = ps[0] if scalar_ps else ps[k]
         pa, ma, pb, mb = _advance(pa, ma, pb, mb, x[k], v[k], cylinder, cd * area[k], p_s, p_atm, t_s, t_w, r, g,
-                                  h, land, piston, k1, k2, force, dt)
+                                  h, land, piston, k1, k2, force, dt, vent, t_flow, t_phi)
         # (P, m) carried to the next sample; its volume comes from the next measured position
         va, vb, _, _ = _volumes(x[k + 1], v[k + 1], cylinder)
         out_pa[k + 1], out_pb[k + 1] = pa, pb
@@ -253,13 +274,14 @@ def _run(time, x, v, acc, area, ps, pa0, pb0, ta0, tb0, cylinder, load, cd, p_at
 
 
 def _check_model(model: ChamberModel, where: str) -> None:
-    values = (model.heat_transfer_coefficient, model.land_leak_area, model.piston_leak_area)
+    values = (model.heat_transfer_coefficient, model.land_leak_area, model.piston_leak_area, model.vent_leak_area,
+              model.inflow_temperature)
     if not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0 for v in values):
-        raise BadInputError(f"{where}: chamber_model needs heat_transfer_coefficient, land_leak_area and "
-                            f"piston_leak_area finite and >= 0, got {values}")
+        raise BadInputError(f"{where}: chamber_model needs heat_transfer_coefficient, land_leak_area, "
+                            f"piston_leak_area, vent_leak_area and inflow_temperature finite and >= 0, got {values}")
 
 
-def simulate_chamber_model(time, position, velocity, valve_area, supply_pressure, rig: PneumaticRig,
+def simulate_chamber_model(time, position, velocity, valve_area, supply_pressure, rig: PneumaticRig | ChemofluidicRig,
                            model: ChamberModel, initial_pressure=None, initial_temperature=None,
                            acceleration=None, gain_rate_limit: float = DEFAULT_GAIN_RATE_LIMIT,
                            gain_split: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -269,13 +291,21 @@ def simulate_chamber_model(time, position, velocity, valve_area, supply_pressure
     observers take: the rig's C_nom is applied).  ``initial_temperature``: None (the wall temperature,
     the rig's gas temperature), a scalar or a pair.  ``acceleration`` given: the force-error observer
     (Ch. III eq. 10 correction, gains as :func:`pipeline.observe.force_error.force_error_gains`), else the
-    energy-based observer's open-loop model.
+    energy-based observer's open-loop model.  A :class:`ChemofluidicRig`: the Ch. IV chambers of
+    :func:`chemofluidic_chamber_constants` (``supply_pressure`` the measured reservoir pressure).
     """
     _check_model(model, model.source or "chamber model")
     t, x, v, a, ps, pa0, pb0 = _inputs.servo_inputs(rig, "our chamber model", time, position, velocity, valve_area,
-                                                    supply_pressure, initial_pressure)
+                                                    supply_pressure, initial_pressure,
+                                                    kinds=(PneumaticRig, ChemofluidicRig))
     n = t.size
-    t_w = float(rig.gas.temperature)
+    if isinstance(rig, ChemofluidicRig):
+        gas = rig.products.gas
+        t_w, t_in, t_flow, t_phi = chemofluidic_chamber_constants(rig, model)
+    else:
+        gas = rig.gas
+        t_w = float(rig.gas.temperature)
+        t_in, t_flow, t_phi = t_w, 0.0, 0.0
     ta0, tb0 = (t_w, t_w) if initial_temperature is None else _inputs.initial_pressures(initial_temperature, t_w)
     correct = acceleration is not None
     acc = _inputs.channel(acceleration, "acceleration", n) if correct else np.zeros(n)
@@ -285,21 +315,42 @@ def simulate_chamber_model(time, position, velocity, valve_area, supply_pressure
     split = -1.0 if gain_split is None else float(gain_split)
     if gain_split is not None and not 0.0 <= split <= 1.0:
         raise BadInputError(f"gain_split must be None or in [0, 1], got {gain_split!r}")
-    gas = rig.gas
     return _run(t, x, v, acc, a, ps, pa0, pb0, ta0, tb0, rig.cylinder, rig.load, rig.valve.discharge_coefficient,
-                rig.atmospheric_pressure, t_w, t_w, gas.gas_constant, gas.gamma,
+                rig.atmospheric_pressure, t_in, t_w, gas.gas_constant, gas.gamma,
                 float(model.heat_transfer_coefficient), float(model.land_leak_area), float(model.piston_leak_area),
-                correct, limit, split)
+                correct, limit, split, float(model.vent_leak_area), t_flow, t_phi)
 
 
-def chamber_observer_pneumatic(time, position, velocity, valve_area, supply_pressure, rig: PneumaticRig,
-                               model: ChamberModel, initial_pressure=None, acceleration=None,
-                               **gain_options: Any) -> tuple[np.ndarray, np.ndarray]:
+def chemofluidic_chamber_constants(rig: ChemofluidicRig, model: ChamberModel) -> tuple[float, float, float, float]:
+    """(T_w, T_in, T_e, phi / c_p) [K] of our chamber model on the Ch. IV rig (module docstring, "Ch. IV").
+
+    T_w the wall and the air outside (the rig's ambient, the propellant inlet temperature); T_in the
+    inflowing gas (``model.inflow_temperature``, 0: T_e); T_e the valve gas temperature of the orifice law
+    (Ch. IV eq. 7) and phi the products' specific enthalpy of eq. (17) (as the eq. 22 observer:
+    :func:`pipeline.observe.energy.chemofluidic_observer_constants`), over c_p = gamma R / (gamma - 1).
+    """
+    from .energy import chemofluidic_observer_constants
+
+    phi, _ = chemofluidic_observer_constants(rig)
+    gas = rig.products.gas
+    cp = gas.gamma * gas.gas_constant / (gas.gamma - 1.0)
+    t_e = float(gas.temperature)
+    t_in = float(model.inflow_temperature) if model.inflow_temperature > 0.0 else t_e
+    return float(rig.propellant.inlet_temperature), t_in, t_e, phi / cp
+
+
+def chamber_observer(time, position, velocity, valve_area, supply_pressure, rig: PneumaticRig | ChemofluidicRig,
+                     model: ChamberModel, initial_pressure=None, acceleration=None,
+                     **gain_options: Any) -> tuple[np.ndarray, np.ndarray]:
     """Estimated (P_a, P_b) [Pa] of the energy-based observer (``acceleration`` None) or the force-error
-    observer (``acceleration`` given) with our chamber model (:func:`simulate_chamber_model`)."""
+    observer (``acceleration`` given) with our chamber model (:func:`simulate_chamber_model`), Ch. III or IV."""
     pa, pb, _, _ = simulate_chamber_model(time, position, velocity, valve_area, supply_pressure, rig, model,
                                           initial_pressure, None, acceleration, **gain_options)
     return pa, pb
+
+
+#: The Ch. III name of :func:`chamber_observer` (the same function).
+chamber_observer_pneumatic = chamber_observer
 
 
 def chamber_force_error_observer_pneumatic(time, position, velocity, acceleration, valve_area, supply_pressure,
@@ -309,18 +360,21 @@ def chamber_force_error_observer_pneumatic(time, position, velocity, acceleratio
     :func:`pipeline.observe.force_error.force_error_observer_pneumatic` (``model`` required)."""
     if model is None:
         raise BadInputError("the force-error observer on our chamber model needs a ChamberModel")
-    return chamber_observer_pneumatic(time, position, velocity, valve_area, supply_pressure, rig, model,
-                                      initial_pressure, acceleration, **gain_options)
+    return chamber_observer(time, position, velocity, valve_area, supply_pressure, rig, model, initial_pressure,
+                            acceleration, **gain_options)
 
 
 def chamber_record(model: ChamberModel) -> dict[str, Any]:
     """The JSON-ready record of the chamber model a run used (``metrics.observer_inputs.chamber_model``)."""
     return {"model": "ours (pipeline.observe.chamber_model)", "source": model.source,
             "heat_transfer_coefficient": model.heat_transfer_coefficient, "land_leak_area": model.land_leak_area,
-            "piston_leak_area": model.piston_leak_area, "observers": ["energy", "force_error"]}
+            "piston_leak_area": model.piston_leak_area, "vent_leak_area": model.vent_leak_area,
+            "inflow_temperature": model.inflow_temperature, "observers": ["energy", "force_error"]}
 
 
-def _number(table: dict, key: str, path: Path) -> float:
+def _number(table: dict, key: str, path: Path, default: float | None = None) -> float:
+    if default is not None and key not in table:
+        return default
     entry = table.get(key)
     value = entry.get("value") if isinstance(entry, dict) else entry
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0.0:
@@ -342,11 +396,13 @@ def read_chamber_model(path: str | os.PathLike) -> ChamberModel:
                             "`identify --valve-model --chamber-model`)")
     h, land, piston = (_number(model, k, p) for k in ("heat_transfer_coefficient", "land_leak_area",
                                                       "piston_leak_area"))
-    return ChamberModel(h, land, piston, source=str(p))
+    vent, t_in = (_number(model, k, p, 0.0) for k in ("vent_leak_area", "inflow_temperature"))
+    return ChamberModel(h, land, piston, source=str(p), vent_leak_area=vent, inflow_temperature=t_in)
 
 
 #: Rigs with a valve + chamber model identified from the shipped runs (package data next to this module).
-_PACKAGED = {"festo_slt20": "valve_chamber_model_festo_slt20.toml"}
+_PACKAGED = {"festo_slt20": "valve_chamber_model_festo_slt20.toml",
+             "ch4_centralized": "valve_chamber_model_ch4_centralized.toml"}
 
 
 def packaged_chamber_model_path(rig_name: str) -> Path | None:
@@ -358,8 +414,8 @@ def packaged_chamber_model_path(rig_name: str) -> Path | None:
 def resolve_chamber_model(valve_model: Any, rig: Any) -> tuple[Path, ChamberModel] | str:
     """(file, ChamberModel) for ``observer_chamber='ours'``: the given valve-model file (it must hold a
     ``[chamber_model]`` table, else BadInputError) or the rig's packaged one; a reason string without one."""
-    if not isinstance(rig, PneumaticRig):
-        return "observer_chamber='ours' is our Ch. III (pneumatic) chamber model; this is not a pneumatic rig"
+    if not isinstance(rig, (PneumaticRig, ChemofluidicRig)):
+        return "observer_chamber='ours' is our chamber model of the Ch. III / IV servos; this is not a servo rig"
     if valve_model is not None and not isinstance(valve_model, (str, os.PathLike)):
         raise BadInputError("observer_chamber='ours' needs a valve-model file (with [chamber_model]), not a "
                             f"{type(valve_model).__name__}")
@@ -369,6 +425,5 @@ def resolve_chamber_model(valve_model: Any, rig: Any) -> tuple[Path, ChamberMode
                 "with `identify LOG --also LOG... --valve-model --chamber-model -o FILE` and pass --valve-model FILE")
     model = read_chamber_model(path)
     if valve_model is None:
-        model = ChamberModel(model.heat_transfer_coefficient, model.land_leak_area, model.piston_leak_area,
-                             source=f"packaged {path.name}")
+        model = dataclasses.replace(model, source=f"packaged {path.name}")
     return path, model

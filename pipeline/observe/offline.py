@@ -54,7 +54,7 @@ import numpy as np
 from pipeline.errors import BadInputError
 from pipeline.log import Log
 from pipeline.observe.chamber_model import (CHAMBER_MODELS, OURS_MAX_STEP, chamber_force_error_observer_pneumatic,
-                                            chamber_observer_pneumatic, chamber_record, resolve_chamber_model)
+                                            chamber_observer, chamber_record, resolve_chamber_model)
 from pipeline.observe.energy import energy_observer_chemofluidic, energy_observer_pneumatic
 from pipeline.observe.force_error import force_error_observer_chemofluidic, force_error_observer_pneumatic
 from pipeline.observe.kalman import ukf_chemofluidic, ukf_pneumatic
@@ -269,7 +269,7 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
     a valve-model file, or None (the rig's packaged model).
     ``observer_chamber``: ``"dissertation"`` (eq. 4 / eq. 2 chambers) or ``"ours"`` (with ``valve_source=
     "identified"``: the energy and force-error observers on our chamber model, wall heat and leaks,
-    :mod:`pipeline.observe.chamber_model`; the valve model and the chamber model from one file, ``valve_model``
+    :mod:`pipeline.observe.chamber_model`, Ch. III and Ch. IV rigs; the valve model and the chamber model from one file, ``valve_model``
     or the rig's packaged one).
     """
     # long: one dispatch for the three observers, the dissertation's chambers and ours, and their sub-grid
@@ -309,7 +309,7 @@ def run_observers(log: Log, rig: PneumaticRig | ChemofluidicRig, *, derivatives:
         start = _time.perf_counter()
         if name == "energy":
             fn = energy_observer_pneumatic if pneumatic else energy_observer_chemofluidic
-            fn = fn if chamber is None else partial(chamber_observer_pneumatic, model=chamber[1])
+            fn = fn if chamber is None else partial(chamber_observer, model=chamber[1])
             estimates[name] = fn(tf, fine.position, fine.velocity, fine.valve_area, fine.supply_pressure,
                                  rig, initial_pressure=p0)
         elif name == "force_error":

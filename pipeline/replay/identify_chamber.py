@@ -39,18 +39,21 @@ from pipeline.errors import BadInputError
 from pipeline.observe.chamber_model import OURS_MAX_STEP, ChamberModel, read_chamber_model, simulate_chamber_model
 from pipeline.observe.substep import on_sub_grid, sub_grid
 from pipeline.observe.valve_input import ValveModel, observer_valve_area, read_valve_model
-from pipeline.physics.params import PneumaticRig
+from pipeline.physics.params import ChemofluidicRig, PneumaticRig
 from pipeline.replay.identify_valve import (ValveFit, ValveRun, fit_spool_dynamics, fit_spool_lag, logs_of_one_rig,
                                             write_valve_model)
 
 __all__ = ["ChamberFit", "fit_chamber_model_runs", "identify_chamber_model", "write_valve_chamber_model",
            "identify_chamber_model_to_file", "PARAMETER_SCALE"]
 
-#: Scale of each fitted parameter (C_peak, A_c / A_max, h [W/(m^2 K)], A_land [m^2], A_piston [m^2]).
-PARAMETER_SCALE = (1.0, 0.1, 30.0, 1e-8, 1e-9)
-_LOWER = (0.05, 1e-4, 0.0, 0.0, 0.0)
-_UPPER = (1.5, 2.0, 1000.0, 1e-6, 1e-7)
-_START = (0.7, 0.1, 30.0, 5e-9, 5e-10)
+#: Scale of each fitted parameter (C_peak, A_c / A_max, h [W/(m^2 K)], A_land [m^2], A_piston [m^2],
+#: A_vent [m^2], T_in [K]); the last two are the Ch. IV chamber's (fixed at 0 on the pneumatic rig).
+PARAMETER_SCALE = (1.0, 0.1, 30.0, 1e-8, 1e-9, 1e-9, 1000.0)
+_LOWER = (0.05, 1e-4, 0.0, 0.0, 0.0, 0.0, 250.0)
+_UPPER = (1.5, 2.0, 1000.0, 1e-6, 1e-7, 1e-7, 3000.0)
+_START = (0.7, 0.1, 30.0, 5e-9, 5e-10, 5e-10, 600.0)
+#: The pneumatic rig's fixed parameters: no vent leak, no inflow temperature (the supply's air).
+PNEUMATIC_FIXED = {5: 0.0, 6: 0.0}
 
 
 @dataclass
@@ -67,17 +70,22 @@ class ChamberFit:
 
 
 def _models(q: np.ndarray) -> tuple[ValveModel, ChamberModel]:
-    return ValveModel(0.0, float(q[0]), float(q[1])), ChamberModel(float(q[2]), float(q[3]), float(q[4]))
+    return ValveModel(0.0, float(q[0]), float(q[1])), ChamberModel(float(q[2]), float(q[3]), float(q[4]),
+                                                                    vent_leak_area=float(q[5]),
+                                                                    inflow_temperature=float(q[6]))
 
 
-def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig,
+def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig | ChemofluidicRig,
                            start: Sequence[float] = _START,
                            fixed: dict[int, float] | None = None,
                            sensor_cutoff_hz: Sequence[float] | None = None,
                            max_step: float | None = OURS_MAX_STEP) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
-    """(q, std of q, residual RMS per run [Pa]) with q = (C_peak, A_c / A_max, h, A_land, A_piston) (module doc).
+    """(q, std of q, residual RMS per run [Pa]) with q = (C_peak, A_c / A_max, h, A_land, A_piston, A_vent, T_in)
+    (module doc).
 
-    ``fixed``: parameter index -> value held (e.g. {0: C_d, 1: 0.0}: a known constant C_d).
+    ``fixed``: parameter index -> value held (None: :data:`PNEUMATIC_FIXED`; e.g. {0: C_d, 1: 0.0, 5: 0.0,
+    6: 0.0}: a known constant C_d); the Ch. IV fit (:mod:`pipeline.replay.identify_valve_chemo`) holds the
+    fall-off and the valve-land and piston leaks and frees the vent leak.
     ``sensor_cutoff_hz``: per run, the transducers' filter corner (2nd-order Butterworth,
     :func:`pipeline.replay.identify.inputs.sensor_filter`), applied to the replay before it is compared
     with the measured pressures (its 2.25 ms group delay at 100 Hz would otherwise bias h); None or 0: none.
@@ -88,8 +96,9 @@ def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig,
     """
     from scipy.optimize import least_squares
 
-    fixed = dict(fixed or {})
-    free = [i for i in range(5) if i not in fixed]
+    fixed = dict(PNEUMATIC_FIXED if fixed is None else fixed)
+    n_q = len(PARAMETER_SCALE)
+    free = [i for i in range(n_q) if i not in fixed]
     scale = np.asarray(PARAMETER_SCALE)
     from pipeline.replay.identify.inputs import sensor_filter
 
@@ -104,7 +113,7 @@ def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig,
                          float(np.median(np.diff(r.time)))))
 
     def full(z):
-        q = np.empty(5)
+        q = np.empty(n_q)
         for i, value in fixed.items():
             q[i] = value
         q[free] = np.asarray(z) * scale[free]
@@ -136,7 +145,7 @@ def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig,
     z0 = np.clip(np.asarray(start, dtype=float)[free] / scale[free], lo, hi)
     fit = least_squares(residual, z0, bounds=(lo, hi), x_scale=1.0, diff_step=1e-3, xtol=1e-8, ftol=1e-10)
     q = full(fit.x)
-    std = np.zeros(5)
+    std = np.zeros(n_q)
     jac = fit.jac
     dof = max(fit.fun.size - len(free), 1)
     try:
@@ -191,6 +200,12 @@ def write_valve_chamber_model(fit: ChamberFit, path: str | os.PathLike, sources:
     write_valve_model(ValveFit(fit.valve, fit.rig, fit.runs, fit.first_order_lag, []), valve_part, sources)
     text = valve_part.read_text(encoding="utf-8")
     valve_part.unlink()
+    if fit.valve.falloff_fraction == 0.0 and fit.chamber.inflow_temperature > 0.0:  # Ch. IV: a constant C_d
+        for key in ("falloff_fraction", "cd_drop", "tube_fraction"):
+            text = text.replace(f'{key} = {{ value = {getattr(fit.valve, key)!r}, unit = "", source = "identified by '
+                                'least squares on the runs below" }',
+                                f'{key} = {{ value = {getattr(fit.valve, key)!r}, unit = "", source = "held: a constant '
+                                'C_d (the eq. 22 fit of these runs finds no fall-off)" }')
     text = text.replace("`python -m pipeline identify --valve-model`; used by `run --valve-source identified`.",
                         "`python -m pipeline identify --valve-model --chamber-model`, fitted jointly with the\n"
                         "# [chamber_model] below; used by `run --valve-source identified --observer-chamber ours`.")
@@ -203,6 +218,15 @@ def write_valve_chamber_model(fit: ChamberFit, path: str | os.PathLike, sources:
              f"source = {src} }}",
              f"land_leak_area = {{ value = {c.land_leak_area!r}, unit = \"m^2\", source = {src} }}",
              f"piston_leak_area = {{ value = {c.piston_leak_area!r}, unit = \"m^2\", source = {src} }}"]
+    if c.vent_leak_area > 0.0 or c.inflow_temperature > 0.0:  # the Ch. IV chamber (identify_valve_chemo)
+        lines[2] = "# valve-land and piston-seal leaks (none on Ch. IV), each chamber's leak to the atmosphere (vent)."
+        held = '"held at 0: the Ch. IV rig has no valve-land or piston-seal leak (pipeline.emulate.chemofluidic)"'
+        lines[-2:] = [f"land_leak_area = {{ value = {c.land_leak_area!r}, unit = \"m^2\", source = {held} }}",
+                      f"piston_leak_area = {{ value = {c.piston_leak_area!r}, unit = \"m^2\", source = {held} }}"]
+        t_in = (f"inflow_temperature = {{ value = {c.inflow_temperature!r}, unit = \"K\", source = {src} }}"
+                if c.inflow_temperature > 0.0 else
+                "inflow_temperature = { value = 0.0, unit = \"K\", source = \"0: the rig's valve gas temperature\" }")
+        lines += [f"vent_leak_area = {{ value = {c.vent_leak_area!r}, unit = \"m^2\", source = {src} }}", t_in]
     lines += [f"# std (white residual, a lower bound) {k}: {v:.4g}" for k, v in fit.std.items()]
     lines += [f"# warning: {w}" for w in fit.warnings]
     tmp = out.with_name(out.name + ".tmp")
@@ -217,15 +241,23 @@ def identify_chamber_model_to_file(paths: Sequence[str | os.PathLike], output: s
                                    rig_name: str | None = None) -> int:
     """``identify --valve-model --chamber-model``: read the logs, fit, print, write ``output``."""
     logs, rig_id, rig = logs_of_one_rig(paths, rig_name)
-    if not isinstance(rig, PneumaticRig):
-        raise BadInputError(f"--chamber-model needs a pneumatic (Ch. III) rig, got {rig_id!r}")
     names = [Path(p).stem for p in paths]
-    fit = identify_chamber_model(logs, rig, names)
+    if isinstance(rig, PneumaticRig):
+        fit = identify_chamber_model(logs, rig, names)
+    elif isinstance(rig, ChemofluidicRig):  # Ch. IV: h and the vent leak with a constant C_d
+        from pipeline.replay.identify_valve_chemo import identify_chamber_model_chemofluidic
+
+        fit = identify_chamber_model_chemofluidic(logs, rig, names)
+    else:
+        raise BadInputError(f"--chamber-model needs a servo rig (Ch. III pneumatic or Ch. IV chemofluidic), got {rig_id!r}")
     v, c = fit.valve, fit.chamber
     print(f"spool loop {v.spool_bandwidth_hz:.4g} Hz, damping {v.spool_damping:.3g}")
-    print(f"C_d(A) = {v.cd_peak:.4g} (1 - exp(-|A| / ({v.falloff_fraction:.4g} A_max)))  rig {rig.name}")
+    law = (f"{v.cd_peak:.4g} (1 - exp(-|A| / ({v.falloff_fraction:.4g} A_max)))" if v.falloff_fraction > 0.0
+           else f"{v.cd_peak:.4g} (constant)")
+    print(f"C_d(A) = {law}  rig {rig.name}")
     print(f"h = {c.heat_transfer_coefficient:.4g} W/(m^2 K), land leak {c.land_leak_area:.4g} m^2, "
-          f"piston-seal leak {c.piston_leak_area:.4g} m^2")
+          f"piston-seal leak {c.piston_leak_area:.4g} m^2"
+          + (f", vent leak {c.vent_leak_area:.4g} m^2" if isinstance(rig, ChemofluidicRig) else ""))
     for name, row in fit.runs.items():
         print(f"  {name:36s} chamber-model replay residual {row['replay_rms_pa'] / 1e3:.2f} kPa RMS")
     for w in fit.warnings:

@@ -40,6 +40,7 @@ from pipeline.observe.valve_input import ValveModel, observer_valve_area, realis
 from pipeline.physics.params import ChemofluidicRig
 
 __all__ = ["ChemoValveRun", "fit_cd_opening_chemofluidic", "identify_valve_model_chemofluidic",
+           "identify_chamber_model_chemofluidic",
            "chemofluidic_run_inputs", "WINDOW", "SETTLE"]
 
 #: Multiple-shooting window [s] and the part of each left out while the replay settles [s].
@@ -191,4 +192,56 @@ def identify_valve_model_chemofluidic(logs: Sequence[Any], rig: ChemofluidicRig,
             fit.warnings.append(f"the fall-off's {label} = {value:.3g} ended on its bound: not identified by these "
                                 "runs (C_d near null is seen only through the small flows there)")
     fit.runs = {k: fit.runs[k] for k in names if k in fit.runs}
+    return fit
+
+
+def identify_chamber_model_chemofluidic(logs: Sequence[Any], rig: ChemofluidicRig, names: Sequence[str] | None = None,
+                                        *, fit_inflow_temperature: bool = True):
+    """``identify --valve-model --chamber-model`` on Ch. IV logs: spool loop, then C_d, h and the vent leak jointly.
+
+    Our chamber model on the Ch. IV rig (:mod:`pipeline.observe.chamber_model`, Ch. IV eq. 22's chambers with a
+    gas temperature state, the wall heat h A_w (T - T_w) in place of eq. (44)'s constant loss, and a leak from
+    each chamber to the atmosphere, which the emulated rig has) replayed over each whole run from its first
+    measured pressures through the transducers' filter, as the pneumatic fit
+    (:func:`pipeline.replay.identify_chamber.fit_chamber_model_runs`, the one least-squares fit of both rigs).
+    Free: a constant C_d (the eq. 22 fit of the shipped runs finds no fall-off: the packaged
+    ``valve_model_ch4_centralized.toml``), h, the vent leak area; with ``fit_inflow_temperature`` also T_in
+    (else the rig's valve gas temperature).  The valve has no land leak and the piston no seal leak in the
+    Ch. IV truth: held at 0.
+    """
+    from pipeline.replay.identify_chamber import ChamberFit, fit_chamber_model_runs
+    from pipeline.replay.identify_valve import ValveRun, fit_spool_dynamics, fit_spool_lag
+    from pipeline.observe.chamber_model import ChamberModel
+
+    names = list(names or [str(log.metadata.get("experiment", f"log{i}")) for i, log in enumerate(logs)])
+    bandwidth, damping, lag, warnings = 0.0, 0.0, None, []
+    for log in logs:
+        if log.has("spool_command") and log.has("spool_position"):
+            dt = float(np.median(np.diff(log.time)))
+            u, s = log.channel("spool_command"), log.channel("spool_position")
+            bandwidth, damping = fit_spool_dynamics(u, s, dt, rig.valve.max_spool, start=(25.0, 0.7))
+            lag = fit_spool_lag(u, s, dt)
+            break
+    else:
+        warnings.append("no log has both spool_command and spool_position: spool dynamics not identified")
+    base = ValveModel(0.0, 1.0, 0.0, spool_bandwidth_hz=bandwidth, spool_damping=damping)
+    chemo = [chemofluidic_run_inputs(log, rig, name, base) for log, name in zip(logs, names)]
+    runs = [ValveRun(r.name, r.time, r.position, r.velocity, r.realised_area, r.reservoir_pressure, r.pressure_a,
+                     r.pressure_b) for r in chemo]
+    fixed = {1: 0.0, 3: 0.0, 4: 0.0, **({} if fit_inflow_temperature else {6: 0.0})}
+    start = (rig.valve.discharge_coefficient, 0.0, 10.0, 0.0, 0.0, 5e-10, float(rig.products.gas.temperature))
+    q, std, rms = fit_chamber_model_runs(runs, rig, start=start, fixed=fixed,
+                                         sensor_cutoff_hz=[r.filter_hz for r in chemo])
+    keys = ("cd_peak", "falloff_fraction", "heat_transfer_coefficient", "land_leak_area", "piston_leak_area",
+            "vent_leak_area", "inflow_temperature")
+    fit = ChamberFit(ValveModel(0.0, float(q[0]), 0.0, spool_bandwidth_hz=bandwidth, spool_damping=damping,
+                                cd_drop=0.0),
+                     ChamberModel(float(q[2]), 0.0, 0.0, vent_leak_area=float(q[5]), inflow_temperature=float(q[6])),
+                     rig.name, {name: {"replay_rms_pa": value} for name, value in rms.items()},
+                     {k: float(v) for k, v, i in zip(keys, std, range(len(keys))) if i not in fixed}, lag, warnings)
+    from pipeline.replay.identify_chamber import _LOWER, _UPPER
+
+    for i, key in enumerate(keys):
+        if i not in fixed and (q[i] <= _LOWER[i] * (1 + 1e-6) + 1e-30 or q[i] >= _UPPER[i] * (1 - 1e-6)):
+            fit.warnings.append(f"{key} = {q[i]:.4g} ended on its bound: not identified by these runs")
     return fit
