@@ -86,5 +86,5 @@ def test_run_observers_with_our_chamber_feeds_energy_and_force_error():
         assert worst["ours"] < worst["theirs"], (name, worst)
     chemo = load_rig("ch4_centralized")
     skipped = run_observers(log, chemo, observers=("energy",), valve_source="identified", observer_chamber="ours")
-    assert "not a pneumatic rig" in skipped.skipped["energy"]
+    assert "pressure_reservoir" in skipped.skipped["energy"]  # ours runs on Ch. IV rigs too: a Ch. IV log is needed
     assert np.isfinite(ours.estimates["energy"][0]).all()
