@@ -47,6 +47,27 @@ eqs. (15)-(18) (gamma of the gas; the derivation involves only the -gamma dV/dt 
 shares), and the same correction to the mass, k_i dF V_i / (R T_i), so that a correction changes the
 gas content at the estimated temperature rather than heating the gas.
 
+Ch. IV (a :class:`~pipeline.physics.params.ChemofluidicRig`; ``run --observer-chamber ours`` on a Ch. IV log,
+issue 13 item 4).  The same (C1)-(C3) on the chambers of the dissertation's energy-based observer, Ch. IV
+eq. (22) dP/dt = (R/c_v)/V [H_in - H_out - Q] - gamma (dV/dt / V) P, with only its flow law and its Q replaced:
+
+- the flows are eq. (22)'s: the orifice law (Ch. IV eq. 7) at the valve gas temperature T_e between the
+  measured reservoir pressure (or the atmosphere) and the chamber, each kilogram carrying the products'
+  enthalpy phi of eq. (17) (:func:`pipeline.observe.energy.chemofluidic_observer_constants`), so the pressure
+  equation is eq. (22)'s term for term; what the gas temperature state adds is the mass, moved with each
+  enthalpy flow at the upstream gas's temperature, H / (c_p T_up) (T_up = T_in, the hot reservoir gas, on
+  inflow; the chamber's own T on outflow; the ambient for air drawn back in), the bookkeeping of the Ch. IV
+  truth plant (:mod:`pipeline.emulate.chemofluidic_plant`, "Gas temperature");
+- Q is (C3), h A_w (T - T_w) on the chamber's wall area with T_w the ambient (the propellant inlet
+  temperature), in place of eq. (44)'s constant 14.7 W (which drains a chamber sealed in the spool's overlap by
+  ~1 atm/s): it fades as the gas cools and a resting chamber is not pulled below the wall temperature;
+- the leak is the one the emulated Ch. IV rig has: each chamber to the atmosphere (``vent_leak_area``, in
+  parallel with the valve's exhaust path; no valve-land or piston-seal leak there).
+
+h -> 0 with no vent is eq. (22) with Q = 0 whatever T_in (the pressure depends on the enthalpy flows only);
+h, the vent and T_in are identified by ``identify --valve-model --chamber-model`` on Ch. IV sensors runs
+(:func:`pipeline.replay.identify_valve_chemo.identify_chamber_model_chemofluidic`).
+
 Initial state: the given pressure at the wall temperature.  Inputs are held over each sample as in
 :mod:`pipeline.observe.energy` (valve area, supply, velocity v_k), but the position moves inside the sample,
 x_k + v_k tau, and the volume with it: with a temperature state, a volume held at the midpoint while dV/dt

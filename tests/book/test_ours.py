@@ -87,10 +87,10 @@ def test_unknown_ours_or_run_option_is_bad_input(tmp_path: Path):
 
 
 def test_ch4_and_ch3_servo_families_name_their_ours(families):
-    """IV-ours scores every Ch. IV run with our valve input; 3-4 .. 3-7 (observer claims) name III-ours, which
+    """IV-ours scores every Ch. IV run with our valve input on our chamber model; 3-4 .. 3-7 (observer claims) name III-ours, which
     carries their convergence claims; 3-8 .. 3-11 (closed-loop tracking of the emulator's on-board observer) and
     4-2 (reservoir) have none."""
-    assert families["IV-ours"].run_options == (("valve_source", "identified"),)
+    assert dict(families["IV-ours"].run_options) == {"valve_source": "identified", "observer_chamber": "ours"}
     assert set(families["IV-ours"].all_datasets) == set(families["IV-band"].all_datasets)
     for fid in ("4-3", "4-4", "4-5", "4-6", "IV-band"):
         assert families[fid].ours == ("IV-ours",) and not families[fid].run_options
