@@ -160,21 +160,25 @@ def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig | Chemofl
     return q, std, rms
 
 
+def spool_loop_of_logs(logs: Sequence[Any], rig: PneumaticRig | ChemofluidicRig,
+                       start: tuple[float, float] | None = None) -> tuple[float, float, float | None, list[str]]:
+    """(bandwidth [Hz], damping, first-order lag [s] or None, warnings) of the spool loop, fitted on the first log
+    with spool command and position (:func:`pipeline.replay.identify_valve.fit_spool_dynamics`)."""
+    for log in logs:
+        if log.has("spool_command") and log.has("spool_position"):
+            dt = float(np.median(np.diff(log.time)))
+            u, s = log.channel("spool_command"), log.channel("spool_position")
+            bandwidth, damping = fit_spool_dynamics(u, s, dt, rig.valve.max_spool, **({"start": start} if start else {}))
+            return bandwidth, damping, fit_spool_lag(u, s, dt), []
+    return 0.0, 0.0, None, ["no log has both spool_command and spool_position: spool dynamics not identified"]
+
+
 def identify_chamber_model(logs: Sequence[Any], rig: PneumaticRig, names: Sequence[str] | None = None) -> ChamberFit:
     """Spool loop (first log with spool command and position), then C_d(opening), h and the leaks jointly."""
     from pipeline.replay.identify_valve import _run_inputs
 
     names = list(names or [str(log.metadata.get("experiment", f"log{i}")) for i, log in enumerate(logs)])
-    bandwidth, damping, lag, warnings = 0.0, 0.0, None, []
-    for log in logs:
-        if log.has("spool_command") and log.has("spool_position"):
-            dt = float(np.median(np.diff(log.time)))
-            u, s = log.channel("spool_command"), log.channel("spool_position")
-            bandwidth, damping = fit_spool_dynamics(u, s, dt, rig.valve.max_spool)
-            lag = fit_spool_lag(u, s, dt)
-            break
-    else:
-        warnings.append("no log has both spool_command and spool_position: spool dynamics not identified")
+    bandwidth, damping, lag, warnings = spool_loop_of_logs(logs, rig)
     base = ValveModel(0.0, 1.0, 0.0, spool_bandwidth_hz=bandwidth, spool_damping=damping)
     from pipeline.replay.identify.inputs import _sensor_cutoff
 

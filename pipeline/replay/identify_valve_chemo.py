@@ -209,21 +209,12 @@ def identify_chamber_model_chemofluidic(logs: Sequence[Any], rig: ChemofluidicRi
     (else the rig's valve gas temperature).  The valve has no land leak and the piston no seal leak in the
     Ch. IV truth: held at 0.
     """
-    from pipeline.replay.identify_chamber import ChamberFit, fit_chamber_model_runs
-    from pipeline.replay.identify_valve import ValveRun, fit_spool_dynamics, fit_spool_lag
     from pipeline.observe.chamber_model import ChamberModel
+    from pipeline.replay.identify_chamber import ChamberFit, fit_chamber_model_runs, spool_loop_of_logs
+    from pipeline.replay.identify_valve import ValveRun
 
     names = list(names or [str(log.metadata.get("experiment", f"log{i}")) for i, log in enumerate(logs)])
-    bandwidth, damping, lag, warnings = 0.0, 0.0, None, []
-    for log in logs:
-        if log.has("spool_command") and log.has("spool_position"):
-            dt = float(np.median(np.diff(log.time)))
-            u, s = log.channel("spool_command"), log.channel("spool_position")
-            bandwidth, damping = fit_spool_dynamics(u, s, dt, rig.valve.max_spool, start=(25.0, 0.7))
-            lag = fit_spool_lag(u, s, dt)
-            break
-    else:
-        warnings.append("no log has both spool_command and spool_position: spool dynamics not identified")
+    bandwidth, damping, lag, warnings = spool_loop_of_logs(logs, rig, start=(25.0, 0.7))
     base = ValveModel(0.0, 1.0, 0.0, spool_bandwidth_hz=bandwidth, spool_damping=damping)
     chemo = [chemofluidic_run_inputs(log, rig, name, base) for log, name in zip(logs, names)]
     runs = [ValveRun(r.name, r.time, r.position, r.velocity, r.realised_area, r.reservoir_pressure, r.pressure_a,
