@@ -162,23 +162,23 @@ def test_h_zero_without_vent_is_eq22_without_its_heat_loss():
         np.testing.assert_allclose(pb, theirs[1], rtol=2e-4)
 
 
-def test_packaged_ch4_model_is_resolved_and_beats_eq22_on_a_shipped_sensors_run():
-    """``observer_chamber="ours"`` on a Ch. IV log: the packaged Ch. IV file; the energy observer's worst
-    error after convergence against the measured pressures below the dissertation's chamber's."""
+def test_packaged_ch4_model_is_resolved_and_holds_the_truth_where_eq22_drifts():
+    """``observer_chamber="ours"`` on a shipped Ch. IV log takes the packaged Ch. IV file; both energy observers
+    started at the emulator's true pressures (the chamber model's error alone, no start-up error): ours stays
+    within 0.3 atm of the truth over the whole run, eq. (22) with eq. (44)'s loss drifts by more than 1 atm."""
     from pipeline.condition import condition
     from pipeline.ingest import read_log
-    from pipeline.observe.audit import observer_error_after_convergence
     from pipeline.observe.offline import run_observers
 
     path, model = resolve_chamber_model(None, RIG)
     assert path.name == "valve_chamber_model_ch4_centralized.toml" and model.heat_transfer_coefficient > 0.0
     log = condition(read_log(DATASETS / "chemo_sine_1hz_sensors.mcap"))
-    ours = run_observers(log, RIG, observers=("energy",), valve_source="identified", observer_chamber="ours")
-    theirs = run_observers(log, RIG, observers=("energy",), valve_source="identified")
+    truth = (log.channel("truth/pressure_a"), log.channel("truth/pressure_b"))
+    start = (float(truth[0][0]), float(truth[1][0]))
+    ours = run_observers(log, RIG, observers=("energy",), valve_source="identified", observer_chamber="ours",
+                         initial_pressure=start)
+    theirs = run_observers(log, RIG, observers=("energy",), valve_source="identified", initial_pressure=start)
     assert ours.inputs["chamber_model"]["inflow_temperature"] == model.inflow_temperature
-    worst = {}
-    for label, run in (("ours", ours), ("theirs", theirs)):
-        pa, pb = run.estimates["energy"]
-        worst[label] = max(observer_error_after_convergence(log.time, est, log.channel(f"pressure_{c}"))["max_error"]
-                           for est, c in ((pa, "a"), (pb, "b")))
-    assert worst["ours"] < worst["theirs"], worst
+    worst = {label: max(float(np.max(np.abs(est - ref))) for est, ref in zip(run.estimates["energy"], truth))
+             for label, run in (("ours", ours), ("theirs", theirs))}
+    assert worst["ours"] < 0.3 * 101325.0 < 101325.0 < worst["theirs"], worst
