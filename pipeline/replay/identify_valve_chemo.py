@@ -24,6 +24,10 @@ seconds, each replay started at the measured pressures one transducer group dela
 (:func:`pipeline.replay.identify.inputs.sensor_filter`) and the first ``settle`` seconds left out.  Without
 the windows the observer model's constant eq. (44) loss (14.7 W against the emulated wall's fading loss)
 pulls a sealed chamber 1 atm/s away and swamps the valve (100-160 kPa RMS on the shipped runs).
+
+With ``--chamber-model`` (:func:`identify_chamber_model_chemofluidic`) the replay is our chamber model instead
+(:mod:`pipeline.observe.chamber_model`, "Ch. IV"), over whole runs: a constant C_d, the wall heat h, the chambers'
+vent leak and the inflow temperature jointly (4-9 kPa RMS on the shipped runs).
 """
 
 from __future__ import annotations
