@@ -130,9 +130,9 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
     """The per-log RunOptions flags shared by ``run`` and ``batch`` (pipeline.batch.options.RUN_FIELDS)."""
     _add_observer_input_options(parser)
     parser.add_argument("--observer-chamber", choices=("dissertation", "ours"), default="dissertation",
-                        help="the energy and force-error observers' chamber law: the dissertation's (isothermal eq. 4 "
-                             "/ adiabatic eq. 2) or ours (gas temperature state, wall heat, valve-land and piston-seal "
-                             "leaks; needs --valve-source identified; the model from --valve-model FILE of `identify "
+                        help="the energy and force-error observers' chamber law: the dissertation's (Ch. III: isothermal "
+                             "eq. 4 / adiabatic eq. 2; Ch. IV: eq. 22 with eq. 44's loss) or ours (gas temperature state, "
+                             "wall heat, leaks; needs --valve-source identified; the model from --valve-model FILE of `identify "
                              "--valve-model --chamber-model`, default the rig's packaged one; docs/IDENTIFICATION.md)")
     parser.add_argument("--initial-pressure", type=float, default=None,
                         help="observers' initial pressure (default: atmospheric)")
@@ -411,7 +411,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "identified --valve-model FILE` (docs/IDENTIFICATION.md)")
     ide.add_argument("--chamber-model", action="store_true",
                      help="with --valve-model: also fit our observer chamber model (wall heat h, valve-land and "
-                          "piston-seal leaks) jointly with C_d(opening), for `run --valve-source identified "
+                          "piston-seal leaks; Ch. IV: h, the chambers' vent leak and the inflow temperature) jointly "
+                          "with C_d(opening), for `run --valve-source identified "
                           "--observer-chamber ours --valve-model FILE` (docs/IDENTIFICATION.md)")
     ide.add_argument("--also", nargs="*", metavar="LOG",
                      help="--wall-heat / --valve-model: more runs of the same rig, fitted jointly")

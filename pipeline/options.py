@@ -47,7 +47,7 @@ class RunOptions:
             None = the model packaged for the log's rig.
         observer_chamber: ``"dissertation"`` (the text's chamber laws) or ``"ours"`` (with ``valve_source=
             "identified"``: the energy and force-error observers on our chamber model with wall heat and leaks,
-            :mod:`pipeline.observe.chamber_model`; ``valve_model`` then names a file with a ``[chamber_model]``
+            Ch. III and Ch. IV rigs, :mod:`pipeline.observe.chamber_model`; ``valve_model`` then names a file with a ``[chamber_model]``
             table, None = the rig's packaged valve + chamber model).
         observers: which offline observers to run.
         ukf_max_samples: longest log the UKF runs on (None: always).
