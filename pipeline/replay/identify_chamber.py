@@ -80,12 +80,10 @@ def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig | Chemofl
                            fixed: dict[int, float] | None = None,
                            sensor_cutoff_hz: Sequence[float] | None = None,
                            max_step: float | None = OURS_MAX_STEP) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
-    """(q, std of q, residual RMS per run [Pa]) with q = (C_peak, A_c / A_max, h, A_land, A_piston, A_vent, T_in)
-    (module doc).
+    """(q, std of q, residual RMS per run [Pa]), q = (C_peak, A_c / A_max, h, A_land, A_piston, A_vent, T_in).
 
-    ``fixed``: parameter index -> value held (None: :data:`PNEUMATIC_FIXED`; e.g. {0: C_d, 1: 0.0, 5: 0.0,
-    6: 0.0}: a known constant C_d); the Ch. IV fit (:mod:`pipeline.replay.identify_valve_chemo`) holds the
-    fall-off and the valve-land and piston leaks and frees the vent leak.
+    ``fixed``: parameter index -> value held (None: :data:`PNEUMATIC_FIXED`; {0: C_d, 1: 0.0, 5: 0.0, 6: 0.0}: a
+    known constant C_d); the Ch. IV fit (:mod:`pipeline.replay.identify_valve_chemo`) holds 1, 3, 4.
     ``sensor_cutoff_hz``: per run, the transducers' filter corner (2nd-order Butterworth,
     :func:`pipeline.replay.identify.inputs.sensor_filter`), applied to the replay before it is compared
     with the measured pressures (its 2.25 ms group delay at 100 Hz would otherwise bias h); None or 0: none.
