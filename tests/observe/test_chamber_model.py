@@ -27,18 +27,26 @@ def _held(n, x0=0.06):
     return t, np.full(n, x0), np.zeros(n), np.zeros(n)
 
 
-def test_wall_heat_relaxes_a_sealed_chamber_with_time_constant_m_cv_over_h_aw():
-    """Constant volume, no flow: dT/dt = -h A_w (T - T_w) / (m c_v), T - T_w decays as exp(-t / tau)."""
-    t, x, v, area = _held(2001)
-    h = 40.0
-    pa, pb, ta, tb = simulate_chamber_model(t, x, v, area, 1e5, RIG, ChamberModel(h, 0.0, 0.0),
-                                            initial_pressure=(5e5, 3e5), initial_temperature=(340.0, 260.0))
-    va, vb = chamber_volumes(0.06, CYL)
-    cv = R / (G - 1.0)
-    for p0, t0, temp, vol, area_c in ((5e5, 340.0, ta, va, CYL.area_a), (3e5, 260.0, tb, vb, CYL.area_b)):
-        m = p0 * vol / (R * t0)
-        tau = m * cv / (h * chamber_wall_area(vol, area_c, CYL.area_a))
-        np.testing.assert_allclose(temp, TW + (t0 - TW) * np.exp(-t / tau), rtol=1e-9)
+@pytest.mark.parametrize("rig_name", ["festo_slt20", "ch4_centralized"])
+def test_wall_heat_relaxes_a_sealed_chamber_with_time_constant_m_cv_over_h_aw(rig_name):
+    """Constant volume, no flow: dT/dt = -h A_w (T - T_w) / (m c_v), T - T_w decays as exp(-t / tau); on the
+    Ch. III rig (T_w its gas temperature) and the Ch. IV one (the products' gas, T_w the ambient)."""
+    rig = load_rig(rig_name)
+    gas = getattr(rig, "gas", None) or rig.products.gas
+    t_wall = TW if rig_name == "festo_slt20" else rig.propellant.inlet_temperature
+    t, x, v, area = _held(3001)
+    h = 40.0 if rig_name == "festo_slt20" else 6.0
+    t0s = (340.0, 260.0) if rig_name == "festo_slt20" else (900.0, 700.0)
+    pa, pb, ta, tb = simulate_chamber_model(t, x, v, area, 1e5, rig, ChamberModel(h, 0.0, 0.0),
+                                            initial_pressure=(5e5, 3e5), initial_temperature=t0s)
+    cyl = rig.cylinder
+    va, vb = chamber_volumes(0.06, cyl)
+    cv = gas.gas_constant / (gas.gamma - 1.0)
+    for p0, t0, temp, vol, area_c in ((5e5, t0s[0], ta, va, cyl.area_a), (3e5, t0s[1], tb, vb, cyl.area_b)):
+        m = p0 * vol / (gas.gas_constant * t0)
+        tau = m * cv / (h * chamber_wall_area(vol, area_c, cyl.area_a))
+        np.testing.assert_allclose(temp, t_wall + (t0 - t_wall) * np.exp(-t / tau), rtol=1e-9)
+    assert abs(ta[-1] - t_wall) < 0.5 * abs(t0s[0] - t_wall)  # more than a time constant: the test sees the decay
     # the mass stays: P / T constant
     np.testing.assert_allclose(pa / ta, pa[0] / ta[0], rtol=1e-12)
 

@@ -39,19 +39,7 @@ def test_ch4_constants_are_the_eq22_observers():
     assert chemofluidic_chamber_constants(RIG, ChamberModel(5.0, 0.0, 0.0, inflow_temperature=950.0))[1] == 950.0
 
 
-def test_sealed_chamber_cools_to_the_wall_exponentially_at_constant_volume():
-    """No flow, V fixed: m c_v dT/dt = -h A_w (T - T_w), tau = m c_v / (h A_w), P / T constant."""
-    t, x, v, area = _held(3001)
-    h = 6.0
-    pa, pb, ta, tb = simulate_chamber_model(t, x, v, area, 1.3e6, RIG, ChamberModel(h, 0.0, 0.0),
-                                            initial_pressure=(5e5, 3e5), initial_temperature=(900.0, 700.0))
-    va, vb = chamber_volumes(0.05, CYL)
-    cv = R / (G - 1.0)
-    for p0, t0, temp, vol, area_c in ((5e5, 900.0, ta, va, CYL.area_a), (3e5, 700.0, tb, vb, CYL.area_b)):
-        tau = p0 * vol / (R * t0) * cv / (h * chamber_wall_area(vol, area_c, CYL.area_a))
-        np.testing.assert_allclose(temp, TW + (t0 - TW) * np.exp(-t / tau), rtol=1e-9)
-    assert ta[-1] < 0.5 * (900.0 + TW)  # more than a time constant: the test sees the decay
-    np.testing.assert_allclose(pa / ta, pa[0] / ta[0], rtol=1e-12)
+# the sealed chamber's exponential cooling at constant volume: test_chamber_model.py, parametrised over both rigs
 
 
 def test_h_zero_sealed_moving_piston_is_adiabatic():
