@@ -77,7 +77,8 @@ class Analysis:
     criteria: list[dict[str, Any]]
     status: int
     verdict: str  # passed / failed / unchecked (pipeline.criteria.run_verdict)
-    timings: dict[str, float] = field(default_factory=dict)
+    #: wall seconds per stage, and their CPU seconds under "cpu" (:func:`cpu_timings`)
+    timings: dict[str, Any] = field(default_factory=dict)
 
     def frame(self) -> pd.DataFrame:
         """The conditioned log plus the derived channels, canonical column order (index = time [s])."""
@@ -296,20 +297,31 @@ class Stages:
     observers: Callable[..., ObserverRun] = run_observers
 
 
-class _Clock:
-    """Wall seconds per stage, in the order the stages ran, and the stage progress bar."""
+def cpu_timings(timings: dict[str, Any]) -> dict[str, float]:
+    """The CPU seconds per stage kept in ``timings["cpu"]`` beside its wall seconds (created empty).
 
-    def __init__(self, timings: dict[str, float], progress: bool | None) -> None:
+    CPU = ``time.process_time()`` (user + system of the whole process) over the stage, so threads count:
+    pyarrow's pool, zstd, and the two derived-file writers running at the same time.
+    """
+    return timings.setdefault("cpu", {})
+
+
+class _Clock:
+    """Wall and CPU seconds per stage, in the order the stages ran, and the stage progress bar."""
+
+    def __init__(self, timings: dict[str, Any], progress: bool | None) -> None:
         from pipeline.progress import StageBar
 
         self.timings = timings
         self.last = _time.perf_counter()
+        self.last_cpu = _time.process_time()
         self.bar = StageBar(5, progress)  # condition, observe, audit, replay, tracking
 
     def lap(self, name: str) -> None:
-        now = _time.perf_counter()
+        now, now_cpu = _time.perf_counter(), _time.process_time()
         self.timings[name] = now - self.last
-        self.last = now
+        cpu_timings(self.timings)[name] = now_cpu - self.last_cpu
+        self.last, self.last_cpu = now, now_cpu
         self.bar.done(name, self.timings[name])
 
 
@@ -420,4 +432,4 @@ def analyse(log: Log, rig: Rig, options: RunOptions | None = None, *, rig_info: 
                     VERDICTS[verdict], verdict, timings)
 
 
-__all__ = ["Analysis", "Stages", "analyse", "read_input", "condition_log", "load_rig_for", "rig_info_for", "experiment_settings"]
+__all__ = ["Analysis", "Stages", "analyse", "cpu_timings", "read_input", "condition_log", "load_rig_for", "rig_info_for", "experiment_settings"]

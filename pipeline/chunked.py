@@ -228,17 +228,18 @@ def run_observers_chunked(log: Log, rig: Any, chunk_seconds: float, progress: bo
     return ObserverRun(ordered, skipped, inputs, {}, warnings)
 
 
-def analyse_chunked(src: str | os.PathLike, options: RunOptions, timings: dict[str, float],
+def analyse_chunked(src: str | os.PathLike, options: RunOptions, timings: dict[str, Any],
                     mapper: Mapper | None = None):
     """Ingest, then :func:`pipeline.analyse.analyse` with the chunked derivatives and observers.
 
     ``mapper`` runs the derivative chunks (default: in this process, one after the other).
     """
-    from pipeline.analyse import Stages, analyse, load_rig_for, read_input
+    from pipeline.analyse import Stages, analyse, cpu_timings, load_rig_for, read_input
 
-    start = _time.perf_counter()
+    start, start_cpu = _time.perf_counter(), _time.process_time()
     raw = read_input(src, options.config)
     timings["ingest"] = _time.perf_counter() - start
+    cpu_timings(timings)["ingest"] = _time.process_time() - start_cpu
     rig, info = load_rig_for(raw, options.params)
     seconds = float(options.chunk_seconds)
     shown = options.progress

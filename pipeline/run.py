@@ -43,7 +43,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline import __version__
-from pipeline.analyse import Analysis, analyse, condition_log, load_rig_for, read_input, rig_info_for
+from pipeline.analyse import Analysis, analyse, condition_log, cpu_timings, load_rig_for, read_input, rig_info_for
 from pipeline.errors import BadInputError
 from pipeline.log import CHANNELS, Log
 from pipeline.options import RunOptions
@@ -130,6 +130,7 @@ def write_outputs(analysis: Analysis, outdir: str | os.PathLike,
     """Write ``analysis`` into ``outdir`` (module docstring): temporary folder, then file by file, summary last."""
     opts = analysis.options
     timings = dict(analysis.timings if timings is None else timings)
+    timings["cpu"] = dict(cpu_timings(timings))  # a copy: the analysis keeps its own
     out = Path(outdir)
     md = analysis.log.metadata
     tag = {"schema_version": SCHEMA_VERSION, "software_version": __version__,
@@ -141,9 +142,11 @@ def write_outputs(analysis: Analysis, outdir: str | os.PathLike,
     tmp.mkdir()
     paths: dict[str, Path] = {}
     try:
-        start = _time.perf_counter()
+        start, start_cpu = _time.perf_counter(), _time.process_time()
         _write_data_files(analysis, tmp, tag, timings)
         timings["write_outputs"] = _time.perf_counter() - start
+        # both writers' threads together: their CPU seconds are not split per file (they overlap)
+        timings["cpu"]["write_outputs"] = _time.process_time() - start_cpu
         from pipeline.logformat import write_json_atomic
 
         summary = _clean(analysis.summary(outputs, dict(timings)))
@@ -189,8 +192,8 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, options: RunOpti
     from pipeline.criteria import load_criteria
 
     load_criteria(opts.criteria)  # a bad criteria file fails before the log is read
-    timings: dict[str, float] = {}
-    start = _time.perf_counter()
+    timings: dict[str, Any] = {}
+    start, start_cpu = _time.perf_counter(), _time.process_time()
     src = Path(path)
     if opts.chunk_seconds is not None:
         from pipeline.chunked import analyse_chunked
@@ -209,6 +212,7 @@ def run_log(path: str | os.PathLike, outdir: str | os.PathLike, options: RunOpti
     else:
         raw = read_input(src, opts.config)
         timings["ingest"] = _time.perf_counter() - start
+        cpu_timings(timings)["ingest"] = _time.process_time() - start_cpu
         rig, rig_info = load_rig_for(raw, opts.params)
         analysis = analyse(raw, rig, opts, rig_info=rig_info, source=src, timings=timings)
         del raw

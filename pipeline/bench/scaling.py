@@ -4,13 +4,19 @@ Logs of 10, 20, 40 and 80 minutes (times ``scale``) of the 2 Hz pneumatic sine
 (``pneu_sine_2hz_sensors``), built by tiling one emulated segment
 (:mod:`pipeline.bench.longlog`), each through :func:`pipeline.run.run_log`
 (defaults, no report) in a fresh interpreter, one after the other.  For each
-stage of the summary's ``timings`` the time per sample, and the exponent ``b``
-of ``time = a * samples**b`` fitted by least squares on the logs; linear cost
-is ``b = 1`` (the issue asks ``b <= 1.1`` for every stage).  Stages under
-10 ms on the longest log are reported but not fitted (their exponent is
-timer noise).  Each run's peak RSS (``ru_maxrss`` of the child) is reported
-beside it: whole-log processing grows with the log, chunked processing
-(``run_log(chunk_seconds=...)``) does not.
+stage of the summary's ``timings`` the CPU time per sample (``timings["cpu"]``:
+``time.process_time()`` over the stage, user + system of the whole process, so
+pyarrow's and the writers' threads count) and the exponent ``b`` of
+``time = a * samples**b`` fitted by least squares on the logs, on CPU seconds
+and, beside it, on wall seconds; linear cost is ``b = 1`` (the issue asks
+``b <= 1.1`` for every stage; judged on CPU seconds, which other jobs on a
+shared machine inflate far less than wall seconds).  Stages under 10 ms on
+every log are reported but not fitted (their exponent is timer noise).  Each
+run's peak RSS (``ru_maxrss`` of the child) and the load average before and
+after it are reported beside it.  ``chunk_seconds``: the streaming run
+(``run_log(chunk_seconds=...)``) on each log too, right after its whole-log run;
+its CPU seconds are split into ``scan`` and ``windows`` (the window pass, every
+stage and writer together) only.
 """
 
 from __future__ import annotations
@@ -65,51 +71,121 @@ def fit_exponent(samples: list[float], seconds: list[float]) -> float | None:
     return float(np.polyfit(x, y, 1)[0])
 
 
+def stage_table(runs: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per stage (``timings`` keys, and ``total``) the CPU and wall seconds of each run, CPU microseconds per
+    sample and the fitted exponents ``cpu_exponent`` (on CPU seconds, ``timings["cpu"]``) and ``exponent``
+    (on wall seconds); a stage under :data:`MIN_FIT_SECONDS` on every run is not fitted (None).
+
+    ``total``: the child's CPU (``cpu_seconds``: rusage user + system, imports included) and wall seconds.
+    A stage with CPU seconds but no wall key of its own (the streaming run's ``windows``) has wall None.
+    """
+    ok = [r for r in runs if "timings" in r]
+    n = [r["samples"] for r in ok]
+    cpu_of = [r["timings"].get("cpu", {}) for r in ok]
+    wall_stages = [k for r in ok for k, v in r["timings"].items() if isinstance(v, (int, float))]
+    stages = list(dict.fromkeys(wall_stages + [k for c in cpu_of for k in c]))
+    table: dict[str, dict[str, Any]] = {}
+
+    def fit(secs: list[float | None]) -> float | None:
+        if not secs or any(s is None for s in secs) or max(secs) < MIN_FIT_SECONDS:
+            return None
+        return fit_exponent(n, secs)
+
+    for stage in stages + ["total"]:
+        if stage == "total":
+            cpu = [r.get("cpu_seconds") for r in ok]
+            wall = [r.get("seconds") for r in ok]
+        else:
+            cpu = [c.get(stage) for c in cpu_of]
+            wall = [r["timings"].get(stage) for r in ok]
+            wall = [w if isinstance(w, (int, float)) else None for w in wall]
+        table[stage] = {"cpu_seconds": cpu, "seconds": wall,
+                        "cpu_us_per_sample": [None if s is None else 1e6 * s / k for s, k in zip(cpu, n)],
+                        "us_per_sample": [None if s is None else 1e6 * s / k for s, k in zip(wall, n)],
+                        "cpu_exponent": fit(cpu), "exponent": fit(wall)}
+    return table
+
+
+def _judged(table: dict[str, dict[str, Any]], runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The largest CPU exponent (the target's measure) and the largest wall exponent of one path."""
+    cpu = [v["cpu_exponent"] for v in table.values() if v["cpu_exponent"] is not None]
+    wall = [v["exponent"] for v in table.values() if v["exponent"] is not None]
+    return {"max_cpu_exponent": max(cpu) if cpu else None, "max_exponent": max(wall) if wall else None,
+            "meets_target": bool(cpu) and max(cpu) <= MAX_EXPONENT and all("timings" in r for r in runs)}
+
+
 def run_scaling_benchmark(workdir: str | os.PathLike, scale: float = 1.0,
-                          options: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Run the scaling benchmark (module docstring); a JSON-ready dict."""
+                          options: dict[str, Any] | None = None,
+                          chunk_seconds: float | None = None) -> dict[str, Any]:
+    """Run the scaling benchmark (module docstring); a JSON-ready dict.
+
+    ``chunk_seconds``: also run the streaming path (``run_log(chunk_seconds=...)``) on each log, right after
+    its whole-log run (interleaved, so both see the same machine load); its table is under ``streaming``.
+    """
     folder = Path(workdir)
     options = {"report": False, **(options or {})}
-    runs = []
+    paths: dict[str, list[dict[str, Any]]] = {"whole": [], "streaming": []}
+    plan = [("whole", options)] + ([("streaming", {**options, "chunk_seconds": float(chunk_seconds)})]
+                                   if chunk_seconds else [])
     for minutes in MINUTES:
         duration = round(60.0 * minutes * float(scale), 3)
         path, setup = tiled_log(folder, EXPERIMENT, duration)
-        r = run_child(path, folder / "out", options)
-        runs.append({"minutes": minutes * float(scale), "samples": int(round(duration * 1000)) + 1,
-                     "input_bytes": path.stat().st_size, "setup_seconds": setup, **r})
+        for name, opts in plan:
+            load = os.getloadavg()
+            r = run_child(path, folder / "out", opts)
+            paths[name].append({"minutes": minutes * float(scale), "samples": int(round(duration * 1000)) + 1,
+                                "input_bytes": path.stat().st_size, "setup_seconds": setup,
+                                "load_average_before": load, "load_average_after": os.getloadavg(), **r})
+    runs = paths["whole"]
+    table = stage_table(runs)
+    out = {"benchmark": "run_scaling", "experiment": EXPERIMENT, "options": options, "runs": runs,
+           "stages": table, **_judged(table, runs), "target_exponent": MAX_EXPONENT, "scale": float(scale)}
+    if chunk_seconds:
+        st = stage_table(paths["streaming"])
+        out["streaming"] = {"chunk_seconds": float(chunk_seconds), "runs": paths["streaming"], "stages": st,
+                            **_judged(st, paths["streaming"])}
+    return out
+
+
+def _format_path(title: str, runs: list[dict[str, Any]], table: dict[str, dict[str, Any]],
+                 judged: dict[str, Any]) -> list[str]:
     ok = [r for r in runs if "timings" in r]
-    stages = list(dict.fromkeys(k for r in ok for k in r["timings"]))
-    table = {}
-    for stage in stages + ["total"]:
-        secs = [r["seconds"] if stage == "total" else r["timings"].get(stage, 0.0) for r in ok]
-        n = [r["samples"] for r in ok]
-        fitted = bool(secs) and max(secs) >= MIN_FIT_SECONDS
-        table[stage] = {"seconds": secs, "us_per_sample": [1e6 * s / k for s, k in zip(secs, n)],
-                        "exponent": fit_exponent(n, secs) if fitted else None}
-    exps = [v["exponent"] for v in table.values() if v["exponent"] is not None]
-    return {"benchmark": "run_scaling", "experiment": EXPERIMENT, "options": options, "runs": runs,
-            "stages": table, "max_exponent": max(exps) if exps else None,
-            "meets_target": bool(exps) and max(exps) <= MAX_EXPONENT and len(ok) == len(runs),
-            "target_exponent": MAX_EXPONENT, "scale": float(scale)}
+    head = (f"{'stage':16s}" + "".join(f"{r['minutes']:>9.3g} min" for r in ok)
+            + "   b (CPU)   b (wall)")
+    lines = [f"{title}: CPU microseconds per sample (process user+sys, threads included)", head]
+
+    def num(x: float | None, fmt: str) -> str:
+        return format(x, fmt) if x is not None else " " * (len(format(0.0, fmt)) - 1) + "-"
+
+    for stage, row in table.items():
+        cpu_b, wall_b = row["cpu_exponent"], row["exponent"]
+        lines.append(f"{stage:16s}" + "".join(num(u, ">13.3f") for u in row["cpu_us_per_sample"])
+                     + ("   (too short)" if cpu_b is None and wall_b is None else
+                        f"  {num(cpu_b, '8.3f')}  {num(wall_b, '9.3f')}"))
+    lines.append(f"{'peak RSS [MB]':16s}" + "".join(f"{r['peak_rss_bytes'] / 1e6:>13.0f}" for r in ok))
+    lines.append(f"{'CPU [s]':16s}" + "".join(f"{r['cpu_seconds']:>13.1f}" for r in ok))
+    lines.append(f"{'wall [s]':16s}" + "".join(f"{r['seconds']:>13.1f}" for r in ok))
+    lines.append(f"{'load avg':16s}" + "".join(f"{r['load_average_before'][0]:>6.1f}->{r['load_average_after'][0]:<6.1f}"
+                                              for r in ok if "load_average_before" in r))
+    for r in runs:
+        if "error" in r:
+            lines.append(f"{r['minutes']:g} min: ERROR {r['error']}")
+        elif r.get("streaming_fallback"):
+            lines.append(f"{r['minutes']:g} min: FELL BACK to whole-log: {r['streaming_fallback'][0]}")
+    lines.append(f"largest CPU exponent {judged['max_cpu_exponent']} (target <= {MAX_EXPONENT}): "
+                 f"{'met' if judged['meets_target'] else 'NOT met'}; largest wall exponent {judged['max_exponent']}")
+    return lines
 
 
 def format_benchmark(result: dict[str, Any]) -> str:
-    """The table: one row per stage, time per sample per log and the fitted exponent."""
-    runs = [r for r in result["runs"] if "timings" in r]
-    head = f"{'stage':16s}" + "".join(f"{r['minutes']:>9.3g} min" for r in runs) + "   exponent"
-    lines = [f"run on tiled {result['experiment']} logs: microseconds per sample", head]
-    for stage, row in result["stages"].items():
-        exp = row["exponent"]
-        lines.append(f"{stage:16s}" + "".join(f"{u:>13.3f}" for u in row["us_per_sample"])
-                     + (f"   {exp:8.3f}" if exp is not None else "   (too short)"))
-    lines.append(f"{'peak RSS [MB]':16s}" + "".join(f"{r['peak_rss_bytes'] / 1e6:>13.0f}" for r in runs))
-    lines.append(f"{'wall [s]':16s}" + "".join(f"{r['seconds']:>13.1f}" for r in runs))
-    for r in result["runs"]:
-        if "error" in r:
-            lines.append(f"{r['minutes']:g} min: ERROR {r['error']}")
-    lines.append(f"largest exponent {result['max_exponent']} (target <= {result['target_exponent']}): "
-                 f"{'met' if result['meets_target'] else 'NOT met'}")
+    """The tables: one row per stage, CPU time per sample per log and the fitted exponents (CPU, wall)."""
+    lines = _format_path(f"run on tiled {result['experiment']} logs (whole-log)", result["runs"], result["stages"],
+                         result)
+    if "streaming" in result:
+        s = result["streaming"]
+        lines += [""] + _format_path(f"streaming run (--chunk-seconds {s['chunk_seconds']:g})", s["runs"],
+                                     s["stages"], s)
     return "\n".join(lines)
 
 
-__all__ = ["run_scaling_benchmark", "fit_exponent", "format_benchmark"]
+__all__ = ["run_scaling_benchmark", "fit_exponent", "stage_table", "format_benchmark"]

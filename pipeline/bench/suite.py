@@ -52,8 +52,12 @@ def available_areas() -> list[str]:
 
 
 def run_suite(workdir: str | Path, areas: list[str] | None = None, scale: float = 1.0,
-              progress: Callable[[str, dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Run the named (or all available) areas; returns one JSON-able result."""
+              progress: Callable[[str, dict[str, Any]], None] | None = None,
+              chunk_seconds: float | None = None) -> dict[str, Any]:
+    """Run the named (or all available) areas; returns one JSON-able result.
+
+    ``chunk_seconds`` goes to the areas that take it (``scaling``: also time the streaming run).
+    """
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     chosen = areas or [a for a in available_areas() if a not in LONG_AREAS]
@@ -65,8 +69,9 @@ def run_suite(workdir: str | Path, areas: list[str] | None = None, scale: float 
         t0 = time.perf_counter()
         area_dir = workdir / area
         area_dir.mkdir(exist_ok=True)
-        takes_workdir = "workdir" in inspect.signature(func).parameters
-        result = func(area_dir, scale=scale) if takes_workdir else func(scale=scale)
+        params = inspect.signature(func).parameters
+        extra = {"chunk_seconds": chunk_seconds} if chunk_seconds is not None and "chunk_seconds" in params else {}
+        result = func(area_dir, scale=scale, **extra) if "workdir" in params else func(scale=scale, **extra)
         result = dict(result)
         result.setdefault("wall_time_s", time.perf_counter() - t0)
         results[area] = result

@@ -153,12 +153,13 @@ def stream_run(path: str | os.PathLike, outdir: str | os.PathLike, options: RunO
     from pipeline.streaming.windows import WindowRun
 
     src = Path(path)
-    timings: dict[str, float] = {}
+    timings: dict[str, Any] = {}
     out = Path(outdir)
     with NativeWindows(src) as reader:
-        started = _time.perf_counter()
+        started, started_cpu = _time.perf_counter(), _time.process_time()
         grid = scan(reader, float(options.chunk_seconds))
         timings["scan"] = _time.perf_counter() - started
+        timings["cpu"] = {"scan": _time.process_time() - started_cpu}  # CPU seconds (process, threads count)
         job = WindowRun(reader, src, grid, options, timings)
         out.mkdir(parents=True, exist_ok=True)
         tmp = out.parent / f".{out.name}.stream-{os.getpid()}-{secrets.token_hex(4)}"

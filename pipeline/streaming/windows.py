@@ -341,7 +341,7 @@ class WindowRun:
                 writing["envelopes"] += _time.perf_counter() - start
                 yield frame
 
-        started = _time.perf_counter()
+        started, started_cpu = _time.perf_counter(), _time.process_time()
         frames = written()
         if o.write_mcap:
             first = next(frames)
@@ -367,6 +367,8 @@ class WindowRun:
         if o.write_mcap:
             self.timings["write_mcap"] = max(total - stages - writing["parquet"] - writing["envelopes"], 0.0)
         self.timings["write_outputs"] = max(total - stages, 0.0)
+        # CPU seconds of the whole window pass (every stage and writer; not split per stage)
+        self.timings.setdefault("cpu", {})["windows"] = _time.process_time() - started_cpu
         analysis = self.analysis()
         outputs = {"summary": SUMMARY_NAME, "derived_parquet": PARQUET_NAME,
                    "derived_mcap": MCAP_NAME if o.write_mcap else None, "report": REPORT_NAME if o.report else None,

@@ -18,6 +18,32 @@ def test_fit_exponent_recovers_a_power_law():
     assert fit_exponent([1e5], [1.0]) is None
 
 
+def test_stage_table_fits_cpu_and_wall_exponents_of_synthetic_runs():
+    """Synthetic timings (not timed): CPU a n^1.05, wall a n^1.6 (a loaded machine), a streaming-style stage with
+    CPU only; each exponent recovered, the too-short stage not fitted, the target judged on CPU."""
+    from pipeline.bench.scaling import _judged, stage_table
+
+    n = [150_001, 300_001, 600_001, 1_200_001]
+    runs = [{"samples": k, "seconds": 4e-5 * k, "cpu_seconds": 3e-5 * k,
+             "timings": {"condition": 2e-9 * k**1.6, "tracking": 1e-9 * k,
+                         "cpu": {"condition": 5e-6 * k**1.05, "tracking": 1e-9 * k, "windows": 1e-7 * k**1.3}}}
+            for k in n]
+    table = stage_table(runs)
+    assert table["condition"]["cpu_exponent"] == pytest.approx(1.05, abs=1e-9)
+    assert table["condition"]["exponent"] == pytest.approx(1.6, abs=1e-9)
+    assert table["condition"]["cpu_us_per_sample"][0] == pytest.approx(1e6 * 5e-6 * n[0]**0.05)
+    assert table["tracking"]["cpu_exponent"] is None and table["tracking"]["exponent"] is None  # under 10 ms
+    assert table["windows"]["cpu_exponent"] == pytest.approx(1.3, abs=1e-9) and table["windows"]["exponent"] is None
+    assert table["total"]["cpu_exponent"] == pytest.approx(1.0, abs=1e-9)
+    assert "cpu" not in table
+    judged = _judged(table, runs)
+    assert judged["max_cpu_exponent"] == pytest.approx(1.3) and not judged["meets_target"]
+    del runs[0]["timings"]["cpu"]["windows"], runs[1]["timings"]["cpu"]["windows"]
+    table = stage_table(runs)
+    assert table["windows"]["cpu_exponent"] is None  # missing on some runs: not fitted
+    assert _judged(table, runs)["meets_target"]  # 1.05 <= 1.1; the wall exponent 1.6 does not count
+
+
 def test_tile_is_a_whole_number_of_periods_after_the_start_up():
     t = np.arange(70_001) * 1e-3
     a, b = tile_bounds(t, 0.5)
