@@ -52,6 +52,17 @@ def test_outputs_exist_and_follow_the_schema(runs, name):
     assert file_sha256(DATASETS / name) == _sha(name)
 
 
+def test_timings_have_wall_and_cpu_seconds_per_stage(runs):
+    """timings: wall seconds per stage (keys unchanged) and, under "cpu", each stage's CPU seconds."""
+    timings = runs["pneu_sine_2hz_sensors.mcap"][0].summary["timings"]
+    stages = {"ingest", "condition", "observe", "audit", "replay", "tracking", "write_outputs"}
+    assert set(timings) == stages | {"write_parquet", "write_mcap", "cpu"}
+    assert set(timings["cpu"]) == stages
+    assert all(isinstance(timings[k], float) and timings[k] >= 0.0 for k in set(timings) - {"cpu"})
+    assert all(isinstance(v, float) and v >= 0.0 for v in timings["cpu"].values())
+    assert timings["cpu"]["condition"] > 0.0  # the derivative tuning costs CPU on this 2 Hz log
+
+
 def test_energy_observer_converges_on_the_2hz_run(runs):
     # Fig. 3-4: the observer starts at 101 kPa while the chambers are pressurised (~0.5 MPa); it
     # must reach the measured pressure, and within the 8 s log well before its end (< 1.5 s).

@@ -222,6 +222,7 @@ def test_streaming_run_equals_the_whole_log_run(runs):
     s0, s1 = whole.summary, streamed.summary
     assert not any("streaming" in w for w in s1["warnings"])  # it streamed (no fallback)
     assert s1["timings"]["scan"] > 0.0  # the streaming scan ran
+    assert set(s1["timings"]["cpu"]) == {"scan", "windows"} and s1["timings"]["cpu"]["windows"] > 0.0
     m0, m1 = (json.loads(json.dumps(s["metrics"])) for s in (s0, s1))
     for m in (m0, m1):
         m["observer_inputs"].pop("samples_per_second")  # wall-clock rates
