@@ -10,7 +10,8 @@ def test_every_area_is_available():
 
 
 def test_suite_runs_fast_areas_at_tiny_scale(tmp_path):
-    out = suite.run_suite(tmp_path, ["observers", "differentiate"], scale=0.01)
+    # chunk_seconds goes only to the areas that take it (scaling): these two run as without it
+    out = suite.run_suite(tmp_path, ["observers", "differentiate"], scale=0.01, chunk_seconds=60.0)
     assert set(out["results"]) == {"observers", "differentiate"}
     json.dumps(out, default=str)  # JSON-able
     for area, result in out["results"].items():
