@@ -93,7 +93,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(suite.format_area(area, result), flush=True)
 
     result = suite.run_suite(args.workdir, args.areas or None, scale=args.scale, progress=show,
-                             chunk_seconds=args.chunk_seconds)
+                             chunk_seconds=args.chunk_seconds, repeats=args.repeats)
     write_json_atomic(json.loads(json.dumps(result, default=str)), args.output)
     print(f"wrote {args.output}")
     return EXIT_OK
@@ -471,6 +471,8 @@ def build_parser() -> argparse.ArgumentParser:
     ben.add_argument("--scale", type=float, default=1.0, help="problem-size factor (1 = the issue's sizes)")
     ben.add_argument("--chunk-seconds", type=float, default=None,
                      help="scaling: also time the streaming run (run --chunk-seconds S) on each log")
+    ben.add_argument("--repeats", type=int, default=None,
+                     help="scaling: run each log N times (interleaved) and keep each stage's fastest")
     ben.add_argument("--workdir", default="reports/bench", help="scratch folder for generated inputs (default: %(default)s)")
     ben.add_argument("-o", "--output", default="reports/bench/results.json", help="results file (default: %(default)s)")
     ben.set_defaults(func=_cmd_bench)

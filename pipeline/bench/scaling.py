@@ -106,6 +106,22 @@ def stage_table(runs: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return table
 
 
+def fastest(repeats: list[dict[str, Any]]) -> dict[str, Any]:
+    """One log's repeated runs as one: each stage's (and the child's) smallest CPU and wall seconds, the largest
+    peak RSS; the repeats themselves under ``repeats``.  The minimum is the least disturbed by other jobs."""
+    ok = [r for r in repeats if "timings" in r]
+    if not ok:
+        return {**repeats[0], "repeats": repeats}
+    wall = {k: min(r["timings"][k] for r in ok) for k, v in ok[0]["timings"].items() if isinstance(v, (int, float))
+            and all(isinstance(r["timings"].get(k), (int, float)) for r in ok)}
+    cpu = {k: min(r["timings"]["cpu"][k] for r in ok) for k in ok[0]["timings"].get("cpu", {})
+           if all(k in r["timings"].get("cpu", {}) for r in ok)}
+    return {**ok[0], "timings": {**wall, "cpu": cpu}, "seconds": min(r["seconds"] for r in ok),
+            "cpu_seconds": min(r["cpu_seconds"] for r in ok), "peak_rss_bytes": max(r["peak_rss_bytes"] for r in ok),
+            "load_average_before": ok[0].get("load_average_before"),
+            "load_average_after": ok[-1].get("load_average_after"), "repeats": repeats}
+
+
 def _judged(table: dict[str, dict[str, Any]], runs: list[dict[str, Any]]) -> dict[str, Any]:
     """The largest CPU exponent (the target's measure) and the largest wall exponent of one path."""
     cpu = [v["cpu_exponent"] for v in table.values() if v["cpu_exponent"] is not None]
@@ -116,11 +132,12 @@ def _judged(table: dict[str, dict[str, Any]], runs: list[dict[str, Any]]) -> dic
 
 def run_scaling_benchmark(workdir: str | os.PathLike, scale: float = 1.0,
                           options: dict[str, Any] | None = None,
-                          chunk_seconds: float | None = None) -> dict[str, Any]:
+                          chunk_seconds: float | None = None, repeats: int = 1) -> dict[str, Any]:
     """Run the scaling benchmark (module docstring); a JSON-ready dict.
 
     ``chunk_seconds``: also run the streaming path (``run_log(chunk_seconds=...)``) on each log, right after
     its whole-log run (interleaved, so both see the same machine load); its table is under ``streaming``.
+    ``repeats``: each log's runs repeated (interleaved) and the fastest of each stage kept (:func:`fastest`).
     """
     folder = Path(workdir)
     options = {"report": False, **(options or {})}
@@ -130,16 +147,21 @@ def run_scaling_benchmark(workdir: str | os.PathLike, scale: float = 1.0,
     for minutes in MINUTES:
         duration = round(60.0 * minutes * float(scale), 3)
         path, setup = tiled_log(folder, EXPERIMENT, duration)
-        for name, opts in plan:
-            load = os.getloadavg()
-            r = run_child(path, folder / "out", opts)
-            paths[name].append({"minutes": minutes * float(scale), "samples": int(round(duration * 1000)) + 1,
-                                "input_bytes": path.stat().st_size, "setup_seconds": setup,
-                                "load_average_before": load, "load_average_after": os.getloadavg(), **r})
+        tries: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in plan}
+        for _ in range(max(1, int(repeats))):
+            for name, opts in plan:
+                load = os.getloadavg()
+                r = run_child(path, folder / "out", opts)
+                tries[name].append({"minutes": minutes * float(scale), "samples": int(round(duration * 1000)) + 1,
+                                    "input_bytes": path.stat().st_size, "setup_seconds": setup,
+                                    "load_average_before": load, "load_average_after": os.getloadavg(), **r})
+        for name, runs_of_log in tries.items():
+            paths[name].append(fastest(runs_of_log) if len(runs_of_log) > 1 else runs_of_log[0])
     runs = paths["whole"]
     table = stage_table(runs)
     out = {"benchmark": "run_scaling", "experiment": EXPERIMENT, "options": options, "runs": runs,
-           "stages": table, **_judged(table, runs), "target_exponent": MAX_EXPONENT, "scale": float(scale)}
+           "stages": table, **_judged(table, runs), "target_exponent": MAX_EXPONENT, "scale": float(scale),
+           "repeats": max(1, int(repeats))}
     if chunk_seconds:
         st = stage_table(paths["streaming"])
         out["streaming"] = {"chunk_seconds": float(chunk_seconds), "runs": paths["streaming"], "stages": st,
@@ -188,4 +210,4 @@ def format_benchmark(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["run_scaling_benchmark", "fit_exponent", "stage_table", "format_benchmark"]
+__all__ = ["run_scaling_benchmark", "fit_exponent", "stage_table", "fastest", "format_benchmark"]

@@ -53,10 +53,11 @@ def available_areas() -> list[str]:
 
 def run_suite(workdir: str | Path, areas: list[str] | None = None, scale: float = 1.0,
               progress: Callable[[str, dict[str, Any]], None] | None = None,
-              chunk_seconds: float | None = None) -> dict[str, Any]:
+              chunk_seconds: float | None = None, repeats: int | None = None) -> dict[str, Any]:
     """Run the named (or all available) areas; returns one JSON-able result.
 
-    ``chunk_seconds`` goes to the areas that take it (``scaling``: also time the streaming run).
+    ``chunk_seconds`` and ``repeats`` go to the areas that take them (``scaling``: also time the streaming run;
+    repeat each log's runs and keep the fastest per stage).
     """
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
@@ -70,7 +71,8 @@ def run_suite(workdir: str | Path, areas: list[str] | None = None, scale: float 
         area_dir = workdir / area
         area_dir.mkdir(exist_ok=True)
         params = inspect.signature(func).parameters
-        extra = {"chunk_seconds": chunk_seconds} if chunk_seconds is not None and "chunk_seconds" in params else {}
+        extra = {k: v for k, v in (("chunk_seconds", chunk_seconds), ("repeats", repeats))
+                 if v is not None and k in params}
         result = func(area_dir, scale=scale, **extra) if "workdir" in params else func(scale=scale, **extra)
         result = dict(result)
         result.setdefault("wall_time_s", time.perf_counter() - t0)

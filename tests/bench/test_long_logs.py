@@ -44,6 +44,18 @@ def test_stage_table_fits_cpu_and_wall_exponents_of_synthetic_runs():
     assert _judged(table, runs)["meets_target"]  # 1.05 <= 1.1; the wall exponent 1.6 does not count
 
 
+def test_fastest_keeps_each_stages_smallest_seconds():
+    from pipeline.bench.scaling import fastest
+
+    a = {"samples": 10, "seconds": 5.0, "cpu_seconds": 2.0, "peak_rss_bytes": 100,
+         "timings": {"audit": 1.0, "ingest": 3.0, "cpu": {"audit": 0.5, "ingest": 2.5}}}
+    b = {"samples": 10, "seconds": 4.0, "cpu_seconds": 3.0, "peak_rss_bytes": 90,
+         "timings": {"audit": 2.0, "ingest": 1.0, "cpu": {"audit": 0.7, "ingest": 1.5}}}
+    f = fastest([a, b, {"error": "killed"}])
+    assert f["timings"] == {"audit": 1.0, "ingest": 1.0, "cpu": {"audit": 0.5, "ingest": 1.5}}
+    assert (f["seconds"], f["cpu_seconds"], f["peak_rss_bytes"]) == (4.0, 2.0, 100) and len(f["repeats"]) == 3
+
+
 def test_tile_is_a_whole_number_of_periods_after_the_start_up():
     t = np.arange(70_001) * 1e-3
     a, b = tile_bounds(t, 0.5)
