@@ -15,6 +15,10 @@ Each (experiment, configuration) is written as the shipped MCAP, run through :fu
 by a hash of the experiment, the effects and the software version; the family's claims are then
 evaluated per configuration by :mod:`pipeline.book.evaluate`, the same code as the book.  Only the
 MCAP twin is run (the book also runs the CSV twins of three experiments; they give the same summaries).
+A family with its own ``run_options`` (ours, e.g. III-ours) is scored on runs made with the book's options
+plus its own, as the book scores it: one simulation per (experiment, configuration), then one ``run_log``
+per set of options asked for (the default families' and the option families'), each cached under a key
+that also holds the options and a hash of the packaged identified-model files those runs read.
 The sensors/observer pair verdicts (Figs. 3-8 .. 3-10, 4-3 .. 4-6) are computed from the two runs of the
 same configuration (:func:`add_pair_metrics`).
 
@@ -126,24 +130,63 @@ def configurations(cls: type, kinds: Sequence[str] = ("all", "none", "only", "wi
 
 # ------------------------------------------------------------------------------------------- runs
 
+#: A family's extra run_log options, as sorted (name, value) pairs; () = the book's options alone.
+RunOptionItems = tuple[tuple[str, Any], ...]
+#: Record key: (experiment, configuration name, extra run options).
+RecordKey = tuple[str, str, RunOptionItems]
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One ``run_log`` of a simulated configuration: the book's options plus ``options``, cached in ``cache_file``."""
+
+    options: RunOptionItems
+    cache_file: Path
+
+
 @dataclass(frozen=True)
 class _Job:
+    """One simulation of an experiment under a configuration and the runs of it that are asked for."""
+
     experiment: str
     configuration: Configuration
-    cache_file: Path
     effects_json: str
+    runs: tuple[_Run, ...]
+
+    def key(self, run: _Run) -> RecordKey:
+        return (self.experiment, self.configuration.name, run.options)
 
 
-def _cache_key(experiment: str, effects_json: str) -> str:
+def _identified_models_digest() -> str:
+    """sha256 of the packaged identified-model files (valve, valve + chamber, wall heat) that ``run`` reads."""
+    import pipeline.observe
+    import pipeline.replay
+
+    digest = hashlib.sha256()
+    for folder in (Path(pipeline.observe.__file__).parent, Path(pipeline.replay.__file__).parent):
+        for path in sorted(folder.glob("*.toml")):
+            digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _cache_key(experiment: str, effects_json: str, options: RunOptionItems = ()) -> str:
+    """The cache key of one run.  Without ``options`` it is the key the table has always used (existing caches
+    stay valid); with a family's options it also holds them and the identified models' digest, since those
+    runs feed the observers the packaged identified models."""
     from pipeline import __version__
 
-    text = json.dumps({"experiment": experiment, "effects": effects_json, "version": __version__,
-                       "run_options": sorted(BOOK_RUN_OPTIONS.items())}, sort_keys=True)
+    payload: dict[str, Any] = {"experiment": experiment, "effects": effects_json, "version": __version__,
+                               "run_options": sorted(BOOK_RUN_OPTIONS.items())}
+    if options:
+        payload["family_run_options"] = [list(kv) for kv in options]
+        payload["identified_models"] = _identified_models_digest()
+    text = json.dumps(payload, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _run_job(job: _Job) -> dict[str, Any]:
-    """Simulate, write, run one configuration of one experiment; the cache record (also written)."""
+def _run_job(job: _Job) -> list[dict[str, Any]]:
+    """Simulate one configuration of one experiment once, then run it with each of ``job.runs``' options; the
+    cache records (also written), in the order of ``job.runs``."""
     from pipeline.emulate.catalogue import effects_class, find
     from pipeline.emulate.datasets import write_experiment
     from pipeline.logformat import write_json_atomic
@@ -152,59 +195,84 @@ def _run_job(job: _Job) -> dict[str, Any]:
     start = time.perf_counter()
     exp = find(job.experiment)
     effects = job.configuration.effects(effects_class(exp))
-    tmp = Path(tempfile.mkdtemp(prefix=f".run-{exp.name}-", dir=job.cache_file.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".run-{exp.name}-", dir=job.runs[0].cache_file.parent))
+    records = []
     try:
         _, files = write_experiment(exp, tmp, effects, formats=("mcap",))
         simulated = time.perf_counter() - start
-        result = run_log(tmp / files["mcap"]["file"], tmp / "out", report=False, **BOOK_RUN_OPTIONS)
-        summary = json.loads((tmp / "out" / "summary.json").read_text(encoding="utf-8"))
+        for i, run in enumerate(job.runs):
+            t = time.perf_counter()
+            out = tmp / f"out{i}"
+            result = run_log(tmp / files["mcap"]["file"], out, report=False, **{**BOOK_RUN_OPTIONS, **dict(run.options)})
+            summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+            ran = time.perf_counter() - t
+            # total = this run's share: the simulation once per job, counted on its first run
+            record = {"experiment": exp.name, "configuration": job.configuration.name,
+                      "effects": json.loads(job.effects_json), "sha256": files["mcap"]["sha256"],
+                      "status": result.status,
+                      "seconds": {"simulate": round(simulated, 2) if i == 0 else 0.0, "run": round(ran, 2),
+                                  "total": round(ran + (simulated if i == 0 else 0.0), 2)},
+                      "summary": summary}
+            if run.options:   # default records keep their fields
+                record["run_options"] = dict(run.options)
+            write_json_atomic(record, run.cache_file)
+            records.append(record)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    record = {"experiment": exp.name, "configuration": job.configuration.name, "effects": json.loads(job.effects_json),
-              "sha256": files["mcap"]["sha256"], "status": result.status,
-              "seconds": {"simulate": round(simulated, 2), "total": round(time.perf_counter() - start, 2)},
-              "summary": summary}
-    write_json_atomic(record, job.cache_file)
-    return record
+    return records
 
 
 def _run_jobs(jobs: list[_Job], workers: int, progress: Progress | None,
-              run_missing: bool = True) -> dict[tuple[str, str], dict[str, Any]]:
-    records: dict[tuple[str, str], dict[str, Any]] = {}
-    todo = []
+              run_missing: bool = True) -> dict[RecordKey, dict[str, Any]]:
+    """Every run of ``jobs`` from the cache, the missing ones simulated (once per job) and run."""
+    records: dict[RecordKey, dict[str, Any]] = {}
+    todo: list[_Job] = []
+    total = sum(len(job.runs) for job in jobs)
     for job in jobs:
-        if job.cache_file.is_file():
-            records[(job.experiment, job.configuration.name)] = json.loads(job.cache_file.read_text(encoding="utf-8"))
-        else:
-            todo.append(job)
+        for run in job.runs:
+            if run.cache_file.is_file():
+                records[job.key(run)] = json.loads(run.cache_file.read_text(encoding="utf-8"))
+        missing = tuple(r for r in job.runs if job.key(r) not in records)
+        if missing:   # only the runs not cached; the simulation is shared by them
+            todo.append(dataclasses.replace(job, runs=missing))
     if not run_missing:
         todo = []
     done = len(records)
     if progress:
         for job in jobs:
-            if (job.experiment, job.configuration.name) in records:
-                progress(done, len(jobs), f"{job.experiment} {job.configuration.name}", True)
-    # all / none / removals first, family by family (the order the jobs came in): a table cut short by the
-    # time budget still has every family's removals, which attribute the differences
-    order = {job: i for i, job in enumerate(todo)}
-    todo.sort(key=lambda j: (_PRIORITY.get(j.configuration.kind, 9), order[j]))
-    if workers <= 1 or len(todo) <= 1:
-        for job in todo:
-            records[(job.experiment, job.configuration.name)] = _run_job(job)
+            for run in job.runs:
+                if job.key(run) in records:
+                    progress(done, total, _item(job, run), True)
+    # all / none / removals first, family by family and configuration by configuration (the order the jobs
+    # came in): a table cut short by the time budget still has whole configurations, every family's removals
+    # first, which attribute the differences
+    order = {id(job): i for i, job in enumerate(todo)}
+    todo.sort(key=lambda j: (_PRIORITY.get(j.configuration.kind, 9), order[id(j)]))
+
+    def finished(job: _Job, made: list[dict[str, Any]]) -> None:
+        nonlocal done
+        for run, record in zip(job.runs, made):
+            records[job.key(run)] = record
             done += 1
             if progress:
-                progress(done, len(jobs), f"{job.experiment} {job.configuration.name}", False)
+                progress(done, total, _item(job, run), False)
+
+    if workers <= 1 or len(todo) <= 1:
+        for job in todo:
+            finished(job, _run_job(job))
         return records
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
         futures = {pool.submit(_run_job, job): job for job in todo}
         for fut in as_completed(futures):
-            job = futures[fut]
-            records[(job.experiment, job.configuration.name)] = fut.result()
-            done += 1
-            if progress:
-                progress(done, len(jobs), f"{job.experiment} {job.configuration.name}", False)
+            finished(futures[fut], fut.result())
     return records
+
+
+def _item(job: _Job, run: _Run) -> str:
+    """Progress text of one run: experiment, configuration and the extra options, if any."""
+    extra = " [" + ", ".join(f"{k}={v}" for k, v in run.options) + "]" if run.options else ""
+    return f"{job.experiment} {job.configuration.name}{extra}"
 
 
 # ------------------------------------------------------------------------------------------- results
@@ -350,6 +418,7 @@ def run_sensitivity(cache_dir: str | os.PathLike, *, families: Sequence[str] | N
     t0 = time.perf_counter()
     chosen = _families(families, chapters)
     cache = Path(cache_dir)
+    # (experiment, configuration) -> the job simulating it; each family adds the run with its options
     jobs: dict[tuple[str, str], _Job] = {}
     configs: dict[str, tuple[Configuration, ...]] = {}
     labels: dict[str, dict[str, str]] = {}
@@ -360,29 +429,42 @@ def run_sensitivity(cache_dir: str | os.PathLike, *, families: Sequence[str] | N
         cls = classes.pop()
         configs[fam.id] = configurations(cls, kinds, effects)
         labels[fam.id] = {e.name: e.label for e in effects_for(cls)}
-        for exp in fam.all_datasets:
-            for conf in configs[fam.id]:
+        options = _options_of(fam)
+        # configuration by configuration: a run cut short has whole configurations (every experiment of one)
+        for conf in configs[fam.id]:
+            for exp in fam.all_datasets:
                 effects_json = conf.effects(cls).to_json()
                 folder = cache / exp
                 folder.mkdir(parents=True, exist_ok=True)
-                jobs.setdefault((exp, conf.name), _Job(exp, conf, folder / f"{conf.name.replace(':', '-')}-"
-                                                       f"{_cache_key(exp, effects_json)}.json", effects_json))
-    cached = sum(j.cache_file.is_file() for j in jobs.values())
+                run = _Run(options, folder / f"{conf.name.replace(':', '-')}-{_cache_key(exp, effects_json, options)}.json")
+                job = jobs.setdefault((exp, conf.name), _Job(exp, conf, effects_json, ()))
+                if run not in job.runs:
+                    jobs[(exp, conf.name)] = dataclasses.replace(job, runs=job.runs + (run,))
+    all_runs = [(job, run) for job in jobs.values() for run in job.runs]
+    cached = sum(run.cache_file.is_file() for _, run in all_runs)
     records = _run_jobs(list(jobs.values()), workers, progress, run_missing)
     results: dict[str, dict[str, FamilyResult]] = {}
     attributions: dict[str, tuple[Attribution, ...]] = {}
     missing: dict[str, tuple[str, ...]] = {}
     for fam in chosen:
         results[fam.id] = {}
+        options = _options_of(fam)
         for conf in configs[fam.id]:
-            if any((e, conf.name) not in records for e in fam.all_datasets):
+            if any((e, conf.name, options) not in records for e in fam.all_datasets):
                 continue
-            summaries = {e: records[(e, conf.name)]["summary"] for e in fam.all_datasets}
+            summaries = {e: records[(e, conf.name, options)]["summary"] for e in fam.all_datasets}
             add_pair_metrics(summaries)
-            results[fam.id][conf.name] = evaluate_all([fam], summaries)[0]
+            # a family with run_options is scored on its own runs, as the book scores it
+            results[fam.id][conf.name] = evaluate_all([fam], summaries, variants={fam.id: summaries})[0]
         missing[fam.id] = tuple(c.name for c in configs[fam.id] if c.name not in results[fam.id])
         configs[fam.id] = tuple(c for c in configs[fam.id] if c.name in results[fam.id])
         attributions[fam.id] = attribute(fam, results[fam.id])
-    return SensitivityResult(tuple(chosen), configs, results, attributions, labels, runs=len(jobs), cached=cached,
+    return SensitivityResult(tuple(chosen), configs, results, attributions, labels, runs=len(all_runs), cached=cached,
                              seconds=time.perf_counter() - t0, missing=missing,
-                             run_seconds={f"{e} {c}": r["seconds"]["total"] for (e, c), r in records.items()})
+                             run_seconds={_item(job, run): records[job.key(run)]["seconds"]["total"]
+                                          for job, run in all_runs if job.key(run) in records})
+
+
+def _options_of(family: Family) -> RunOptionItems:
+    """The family's own run options (sorted; () for a family scored on the book's default runs)."""
+    return tuple(sorted(family.run_options))

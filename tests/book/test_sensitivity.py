@@ -177,3 +177,88 @@ def test_cli_unknown_family_is_one_line_exit_2_and_from_cache_runs_nothing(tmp_p
     assert "Not run (this session): all, none, only:" in text
     assert "The all-on configuration was not run: no attribution." in text
     assert not list((tmp_path / "c").rglob("*.json"))
+
+
+def test_a_family_with_run_options_is_scored_on_runs_with_its_options_sharing_one_simulation(tmp_path, monkeypatch):
+    """A run_options family (ours) gets its own runs, made with its options from the same simulation as the
+    default family's, under its own cache key; the default family's key is the one it always had."""
+    import hashlib
+
+    import pipeline.book.sensitivity as sens
+    import pipeline.emulate.datasets as datasets
+    from pipeline import __version__
+    from pipeline.book.build import BOOK_RUN_OPTIONS
+
+    default = next(f for f in load_claims() if f.id == "2-5")
+    assert not default.run_options
+    ours = dataclasses.replace(default, id="2-5-opt", run_options=(("settle", 0.25),))
+    monkeypatch.setattr(sens, "load_claims", lambda: (default, ours))
+    simulated = []
+    real_write = datasets.write_experiment
+
+    def counting_write(exp, *args, **kwargs):
+        simulated.append(exp.name)
+        return real_write(exp, *args, **kwargs)
+
+    monkeypatch.setattr(datasets, "write_experiment", counting_write)
+    cache = tmp_path / "cache"
+    res = run_sensitivity(cache, families=["2-5", "2-5-opt"], kinds=("all",), workers=1)
+    assert simulated == ["ch2_water_calibration"]            # one simulation, two runs
+    assert (res.runs, res.cached) == (2, 0)
+    files = sorted((cache / "ch2_water_calibration").glob("*.json"))
+    records = [json.loads(p.read_text()) for p in files]
+    assert len(files) == 2 and len({p.name for p in files}) == 2   # the keys differ by the options
+    by_options = {json.dumps(r.get("run_options")): r for r in records}
+    mine, theirs = by_options['{"settle": 0.25}'], by_options["null"]
+    assert mine["summary"]["options"]["settle"] == 0.25 != theirs["summary"]["options"]["settle"]
+    assert mine["sha256"] == theirs["sha256"]
+    # the simulation's seconds are counted once, on the first run
+    assert sorted([mine["seconds"]["simulate"], theirs["seconds"]["simulate"]])[0] == 0.0
+    assert max(mine["seconds"]["simulate"], theirs["seconds"]["simulate"]) > 0.0
+    # the default family's key: the hash the table has always used (a cache written before stays valid)
+    effects_json = ValidationTruthEffects().to_json()
+    assert json.loads(effects_json) == theirs["effects"]
+    old_text = json.dumps({"experiment": "ch2_water_calibration", "effects": effects_json, "version": __version__,
+                           "run_options": sorted(BOOK_RUN_OPTIONS.items())}, sort_keys=True)
+    assert any(p.name == f"all-{hashlib.sha256(old_text.encode()).hexdigest()[:16]}.json" for p in files)
+    # scored, not NOT MEASURED (evaluate_all without the family's own runs would say NOT MEASURED)
+    assert evaluate_all([ours], {"ch2_water_calibration": mine["summary"]})[0].verdict == "NOT MEASURED"
+    assert res.results["2-5-opt"]["all"].verdict == res.results["2-5"]["all"].verdict == "REPRODUCED"
+    assert not res.missing["2-5-opt"]
+    # the option family alone reads its run from the cache: nothing simulated again
+    again = run_sensitivity(cache, families=["2-5-opt"], kinds=("all",), workers=1)
+    assert (again.runs, again.cached, simulated) == (1, 1, ["ch2_water_calibration"])
+    assert again.results["2-5-opt"]["all"].verdict == "REPRODUCED"
+
+
+def test_jobs_run_whole_configurations_in_priority_order_and_each_family_is_scored_on_its_own_runs(tmp_path,
+                                                                                                   monkeypatch):
+    """The runner's bookkeeping without simulating (``_run_job`` replaced): one job per (experiment,
+    configuration) holding the default family's run and the option family's; configurations whole, all /
+    none / removals before single effects; each family scored on the runs made with its options."""
+    import pipeline.book.sensitivity as sens
+
+    default = next(f for f in load_claims() if f.id == "2-7")
+    ours = dataclasses.replace(default, id="2-7-opt", run_options=(("settle", 0.25),))
+    monkeypatch.setattr(sens, "load_claims", lambda: (default, ours))
+    calls: list[tuple[str, str, tuple]] = []
+
+    def fake_run_job(job):
+        calls.append((job.configuration.name, job.experiment, tuple(r.options for r in job.runs)))
+        # the default runs fail the 10 % replay claim, the option runs hold it
+        return [{"seconds": {"total": 1.0}, "summary": _summary(default, job.experiment, dict.fromkeys(
+            ("replay_pulses", "replay_exhaust"), 0.05 if run.options else 0.5))} for run in job.runs]
+
+    monkeypatch.setattr(sens, "_run_job", fake_run_job)
+    res = run_sensitivity(tmp_path / "c", families=["2-7", "2-7-opt"], kinds=("all", "none", "only", "without"),
+                          effects=["leak", "wall_heat"], workers=1)
+    assert all(opts == ((), (("settle", 0.25),)) for _, _, opts in calls)   # one simulation for both families
+    confs = [c for c, _, _ in calls]
+    # (effects in the effects file's order: wall_heat before leak)
+    assert confs == [c for c in ("all", "none", "without:wall_heat", "without:leak", "only:wall_heat", "only:leak")
+                     for _ in range(2)]
+    assert [e for _, e, _ in calls[:2]] == list(default.all_datasets)
+    assert (res.runs, res.cached) == (24, 0)
+    assert res.results["2-7"]["all"].verdict == "NOT REPRODUCED"
+    assert res.results["2-7-opt"]["all"].verdict == "REPRODUCED"
+    assert len(res.run_seconds) == 24 and any(k.endswith("[settle=0.25]") for k in res.run_seconds)
