@@ -265,7 +265,7 @@ def audit_chamber(time, estimate, reference, velocity=None, *, hold: float = DEF
         out["at_rest"] = error_statistics(err[after & rest])
         out["moving"] = error_statistics(err[after & ~rest & np.isfinite(v)])
         out["rest_velocity"] = float(rest_velocity)
-    if np.count_nonzero(after) > 0:
+    if np.count_nonzero(after) >= 2:   # converged on the last sample: no lag to measure (NaN, as phase_lag's short-log rule)
         first = int(np.argmax(after))
         out["phase_lag"] = phase_lag(t[first:], est[first:], ref[first:], max_lag)
     else:

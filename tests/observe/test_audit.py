@@ -155,3 +155,15 @@ def test_bad_inputs():
 def test_error_statistics_of_nothing():
     st = error_statistics(np.array([np.nan]))
     assert st["samples"] == 0 and math.isnan(st["rms"])
+
+
+def test_convergence_on_the_last_sample_gives_no_lag_not_an_error():
+    """Found by the sensitivity run of IV-ours (a configuration whose observer enters the band only on the
+    log's last sample): the audit must report that one sample and no lag, not fail the run."""
+    ref = _pressure(T)
+    est = ref + 2.0 * ATMOSPHERE
+    est[-1] = ref[-1]
+    m = audit_chamber(T, est, ref, velocity=np.ones_like(T))
+    assert m["convergence_time_absolute"] == pytest.approx(T[-1], abs=DT)
+    assert m["after_convergence"]["samples"] == 1
+    assert math.isnan(m["phase_lag"])
