@@ -40,8 +40,7 @@ from pipeline.observe.chamber_model import OURS_MAX_STEP, ChamberModel, read_cha
 from pipeline.observe.substep import on_sub_grid, sub_grid
 from pipeline.observe.valve_input import ValveModel, observer_valve_area, read_valve_model
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig
-from pipeline.replay.identify_valve import (ValveFit, ValveRun, fit_spool_dynamics, fit_spool_lag, logs_of_one_rig,
-                                            write_valve_model)
+from pipeline.replay.identify_valve import ValveFit, ValveRun, logs_of_one_rig, spool_loop_of_logs, write_valve_model
 
 __all__ = ["ChamberFit", "fit_chamber_model_runs", "identify_chamber_model", "write_valve_chamber_model",
            "identify_chamber_model_to_file", "PARAMETER_SCALE"]
@@ -158,25 +157,12 @@ def fit_chamber_model_runs(runs: Sequence[ValveRun], rig: PneumaticRig | Chemofl
     return q, std, rms
 
 
-def spool_loop_of_logs(logs: Sequence[Any], rig: PneumaticRig | ChemofluidicRig,
-                       start: tuple[float, float] | None = None) -> tuple[float, float, float | None, list[str]]:
-    """(bandwidth [Hz], damping, first-order lag [s] or None, warnings) of the spool loop, fitted on the first log
-    with spool command and position (:func:`pipeline.replay.identify_valve.fit_spool_dynamics`)."""
-    for log in logs:
-        if log.has("spool_command") and log.has("spool_position"):
-            dt = float(np.median(np.diff(log.time)))
-            u, s = log.channel("spool_command"), log.channel("spool_position")
-            bandwidth, damping = fit_spool_dynamics(u, s, dt, rig.valve.max_spool, **({"start": start} if start else {}))
-            return bandwidth, damping, fit_spool_lag(u, s, dt), []
-    return 0.0, 0.0, None, ["no log has both spool_command and spool_position: spool dynamics not identified"]
-
-
 def identify_chamber_model(logs: Sequence[Any], rig: PneumaticRig, names: Sequence[str] | None = None) -> ChamberFit:
     """Spool loop (first log with spool command and position), then C_d(opening), h and the leaks jointly."""
     from pipeline.replay.identify_valve import _run_inputs
 
     names = list(names or [str(log.metadata.get("experiment", f"log{i}")) for i, log in enumerate(logs)])
-    bandwidth, damping, lag, warnings = spool_loop_of_logs(logs, rig)
+    bandwidth, damping, lag, warnings, _ = spool_loop_of_logs(logs, rig)
     base = ValveModel(0.0, 1.0, 0.0, spool_bandwidth_hz=bandwidth, spool_damping=damping)
     from pipeline.replay.identify.inputs import _sensor_cutoff
 

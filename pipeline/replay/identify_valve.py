@@ -39,10 +39,10 @@ from pipeline.observe.valve_input import (ValveModel, discharge_coefficient_of_o
                                           spool_positions_to_area)
 from pipeline.physics.params import ChemofluidicRig, PneumaticRig
 
-__all__ = ["ValveModel", "discharge_coefficient_of_opening", "fit_spool_lag", "fit_spool_dynamics", "lagged_spool",
-           "second_order_spool", "spool_areas", "fit_cd_opening", "fit_cd_opening_runs", "observer_valve_area",
-           "ValveRun", "ValveFit", "identify_valve_model", "write_valve_model", "read_valve_model",
-           "identify_valve_model_to_file"]
+__all__ = ["ValveModel", "discharge_coefficient_of_opening", "fit_spool_lag", "fit_spool_dynamics",
+           "spool_loop_of_logs", "lagged_spool", "second_order_spool", "spool_areas", "fit_cd_opening",
+           "fit_cd_opening_runs", "observer_valve_area", "motion_and_geometric_area", "ValveRun", "ValveFit",
+           "identify_valve_model", "write_valve_model", "read_valve_model", "identify_valve_model_to_file"]
 
 
 def fit_spool_lag(command, measured, sample_time: float) -> float:
@@ -83,6 +83,21 @@ def fit_spool_dynamics(command, measured, sample_time: float, max_spool: float |
     fit = least_squares(residual, np.asarray(start, dtype=float), bounds=([1.0, 0.05], [0.9 * nyquist, 5.0]),
                         x_scale=[10.0, 0.1], xtol=1e-10, ftol=1e-12)
     return float(fit.x[0]), float(fit.x[1])
+
+
+def spool_loop_of_logs(logs: Sequence[Any], rig: Any, start: tuple[float, float] | None = None
+                       ) -> tuple[float, float, float | None, list[str], int | None]:
+    """(bandwidth [Hz], damping, first-order lag [s] or None, warnings, index of the log used or None) of the
+    spool loop, fitted on the first log with spool command and position (:func:`fit_spool_dynamics`; ``start``:
+    its initial (bandwidth, damping)); for every valve and chamber fit of both rigs."""
+    for index, log in enumerate(logs):
+        if log.has("spool_command") and log.has("spool_position"):
+            dt = float(np.median(np.diff(log.time)))
+            u, s = log.channel("spool_command"), log.channel("spool_position")
+            bandwidth, damping = fit_spool_dynamics(u, s, dt, rig.valve.max_spool, **({"start": start} if start else {}))
+            return bandwidth, damping, fit_spool_lag(u, s, dt), [], index
+    return 0.0, 0.0, None, ["no log has both spool_command and spool_position: spool dynamics not identified "
+                            "(the observers then take the commanded opening without a lag)"], None
 
 
 def spool_areas(spool, rig: PneumaticRig) -> np.ndarray:
@@ -166,22 +181,29 @@ class ValveFit:
     warnings: list[str] = field(default_factory=list)
 
 
-def _run_inputs(log: Any, rig: PneumaticRig, name: str, model: ValveModel) -> ValveRun:
-    """A log's inputs for the C_d fit, the realised area made exactly as the observers make it."""
+def motion_and_geometric_area(log: Any, rig: Any, name: str,
+                              model: ValveModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A log's time, position, velocity and geometric valve area [s, m, m/s, m^2], the area made exactly as the
+    observers make it (``model`` with C_d = 1), for the valve fits of both rigs (Ch. III and Ch. IV)."""
     from pipeline.condition.derivatives import estimate_derivatives
     from pipeline.observe.offline import hold_missing
     from pipeline.observe.valve_input import realised_valve_area
 
-    for ch in ("position", "pressure_a", "pressure_b"):
-        if not log.has(ch):
-            raise BadInputError(f"{name}: the valve-model fit needs channel {ch} (a run with chamber pressure sensors)")
     t = log.time
     x = hold_missing(log.channel("position").copy())
     v, _, _ = estimate_derivatives(t, x, "auto")
     made = realised_valve_area(log, rig, model, lambda ch: hold_missing(log.channel(ch).copy()) if log.has(ch) else None)
     if isinstance(made, str):
         raise BadInputError(f"{name}: {made}")
-    geometric = made[0] * rig.valve.discharge_coefficient  # ``model`` has C_d = 1: undo the / C_nom
+    return t, x, v, made[0] * rig.valve.discharge_coefficient  # ``model`` has C_d = 1: undo the / C_nom
+
+
+def _run_inputs(log: Any, rig: PneumaticRig, name: str, model: ValveModel) -> ValveRun:
+    """A log's inputs for the C_d fit, the realised area made exactly as the observers make it."""
+    for ch in ("position", "pressure_a", "pressure_b"):
+        if not log.has(ch):
+            raise BadInputError(f"{name}: the valve-model fit needs channel {ch} (a run with chamber pressure sensors)")
+    t, x, v, geometric = motion_and_geometric_area(log, rig, name, model)
     supply = log.channel("pressure_supply") if log.has("pressure_supply") else float(rig.supply_pressure)
     return ValveRun(name, t, x, v, geometric, supply, log.channel("pressure_a"), log.channel("pressure_b"))
 
@@ -190,18 +212,9 @@ def identify_valve_model(logs: Sequence[Any], rig: PneumaticRig, names: Sequence
     """Spool dynamics (first log with spool command and position) and C_d(opening) jointly over ``logs``."""
     names = list(names or [str(log.metadata.get("experiment", f"log{i}")) for i, log in enumerate(logs)])
     fit = ValveFit(ValveModel(0.0, 1.0, 0.0), rig.name)
-    bandwidth, damping = 0.0, 0.0
-    for log, name in zip(logs, names):
-        if log.has("spool_command") and log.has("spool_position"):
-            dt = float(np.median(np.diff(log.time)))
-            u, s = log.channel("spool_command"), log.channel("spool_position")
-            bandwidth, damping = fit_spool_dynamics(u, s, dt, rig.valve.max_spool)
-            fit.first_order_lag = fit_spool_lag(u, s, dt)
-            fit.runs.setdefault(name, {})["spool_fit"] = True
-            break
-    else:
-        fit.warnings.append("no log has both spool_command and spool_position: spool dynamics not identified "
-                            "(the observers then take the commanded opening without a lag)")
+    bandwidth, damping, fit.first_order_lag, fit.warnings, used = spool_loop_of_logs(logs, rig)
+    if used is not None:
+        fit.runs.setdefault(names[used], {})["spool_fit"] = True
     base = ValveModel(0.0, 1.0, 0.0, spool_bandwidth_hz=bandwidth, spool_damping=damping)
     runs = [_run_inputs(log, rig, name, base) for log, name in zip(logs, names)]
     peak, frac, rms = fit_cd_opening_runs(runs, rig)

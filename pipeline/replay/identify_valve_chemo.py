@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import BadInputError
-from pipeline.observe.valve_input import ValveModel, observer_valve_area, realised_valve_area
+from pipeline.observe.valve_input import ValveModel, observer_valve_area
 from pipeline.physics.params import ChemofluidicRig
 
 __all__ = ["ChemoValveRun", "fit_cd_opening_chemofluidic", "identify_valve_model_chemofluidic",
@@ -141,22 +141,16 @@ def fit_cd_opening_chemofluidic(runs: Sequence[ChemoValveRun], rig: Chemofluidic
 
 def chemofluidic_run_inputs(log: Any, rig: ChemofluidicRig, name: str, model: ValveModel) -> ChemoValveRun:
     """A Ch. IV log's inputs for the C_d fit, the realised area made exactly as the observers make it."""
-    from pipeline.condition.derivatives import estimate_derivatives
     from pipeline.observe.offline import hold_missing
     from pipeline.physics.sensors import pressure_filter_from_metadata
     from pipeline.replay.identify.inputs import DEFAULT_SENSOR_CUTOFF_HZ
+    from pipeline.replay.identify_valve import motion_and_geometric_area
 
     for ch in ("position", "pressure_a", "pressure_b", "pressure_reservoir"):
         if not log.has(ch):
             raise BadInputError(f"{name}: the Ch. IV valve-model fit needs channel {ch} (a run with chamber and "
                                 "reservoir pressure sensors)")
-    t = log.time
-    x = hold_missing(log.channel("position").copy())
-    v, _, _ = estimate_derivatives(t, x, "auto")
-    made = realised_valve_area(log, rig, model, lambda ch: hold_missing(log.channel(ch).copy()) if log.has(ch) else None)
-    if isinstance(made, str):
-        raise BadInputError(f"{name}: {made}")
-    geometric = made[0] * rig.valve.discharge_coefficient  # ``model`` has C_d = 1: undo the / C_nom
+    t, x, v, geometric = motion_and_geometric_area(log, rig, name, model)
     stated = pressure_filter_from_metadata(log.metadata)
     cutoff = stated if stated is not None else float(DEFAULT_SENSOR_CUTOFF_HZ.get(str(log.metadata.get("rig", "")), 0.0))
     return ChemoValveRun(name, t, x, v, geometric, hold_missing(log.channel("pressure_reservoir").copy()),
@@ -167,21 +161,13 @@ def chemofluidic_run_inputs(log: Any, rig: ChemofluidicRig, name: str, model: Va
 def identify_valve_model_chemofluidic(logs: Sequence[Any], rig: ChemofluidicRig, names: Sequence[str] | None = None,
                                       *, fit_tube: bool = False, window: float = WINDOW):
     """Spool loop (first log with spool command and position) and C_d(opening) jointly over Ch. IV ``logs``."""
-    from pipeline.replay.identify_valve import ValveFit, fit_spool_dynamics, fit_spool_lag
+    from pipeline.replay.identify_valve import ValveFit, spool_loop_of_logs
 
     names = list(names or [str(log.metadata.get("experiment", f"log{i}")) for i, log in enumerate(logs)])
     fit = ValveFit(ValveModel(0.0, 1.0, 0.0), rig.name)
-    bandwidth, damping = 0.0, 0.0
-    for log, name in zip(logs, names):
-        if log.has("spool_command") and log.has("spool_position"):
-            dt = float(np.median(np.diff(log.time)))
-            u, s = log.channel("spool_command"), log.channel("spool_position")
-            bandwidth, damping = fit_spool_dynamics(u, s, dt, rig.valve.max_spool, start=(25.0, 0.7))
-            fit.first_order_lag = fit_spool_lag(u, s, dt)
-            fit.runs.setdefault(name, {})["spool_fit"] = True
-            break
-    else:
-        fit.warnings.append("no log has both spool_command and spool_position: spool dynamics not identified")
+    bandwidth, damping, fit.first_order_lag, fit.warnings, used = spool_loop_of_logs(logs, rig, start=(25.0, 0.7))
+    if used is not None:
+        fit.runs.setdefault(names[used], {})["spool_fit"] = True
     base = ValveModel(0.0, 1.0, 0.0, spool_bandwidth_hz=bandwidth, spool_damping=damping)
     runs = [chemofluidic_run_inputs(log, rig, name, base) for log, name in zip(logs, names)]
     cd, rms = fit_cd_opening_chemofluidic(runs, rig, fit_tube=fit_tube, window=window)
@@ -214,11 +200,11 @@ def identify_chamber_model_chemofluidic(logs: Sequence[Any], rig: ChemofluidicRi
     Ch. IV truth: held at 0.
     """
     from pipeline.observe.chamber_model import ChamberModel
-    from pipeline.replay.identify_chamber import ChamberFit, fit_chamber_model_runs, spool_loop_of_logs
-    from pipeline.replay.identify_valve import ValveRun
+    from pipeline.replay.identify_chamber import ChamberFit, fit_chamber_model_runs
+    from pipeline.replay.identify_valve import ValveRun, spool_loop_of_logs
 
     names = list(names or [str(log.metadata.get("experiment", f"log{i}")) for i, log in enumerate(logs)])
-    bandwidth, damping, lag, warnings = spool_loop_of_logs(logs, rig, start=(25.0, 0.7))
+    bandwidth, damping, lag, warnings, _ = spool_loop_of_logs(logs, rig, start=(25.0, 0.7))
     base = ValveModel(0.0, 1.0, 0.0, spool_bandwidth_hz=bandwidth, spool_damping=damping)
     chemo = [chemofluidic_run_inputs(log, rig, name, base) for log, name in zip(logs, names)]
     runs = [ValveRun(r.name, r.time, r.position, r.velocity, r.realised_area, r.reservoir_pressure, r.pressure_a,
